@@ -1,0 +1,17 @@
+//! # nav-runtime
+//!
+//! Everything a firmware needs around a navsynth-generated filter, as a `no_std` library:
+//! WGS-84 geodesy, strapdown INS mechanisation, GNSS and camera measurement prediction,
+//! landmark management and integrity monitoring. Generated filter crates depend only on this
+//! crate (and `libm`).
+#![cfg_attr(not(feature = "std"), no_std)]
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod math;
+
+pub mod camera;
+pub mod geodesy;
+pub mod gnss;
+pub mod ins;
+pub mod quat;
