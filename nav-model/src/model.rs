@@ -203,6 +203,24 @@ pub struct SlotBlock {
     pub states_per_slot: usize,
     /// Index of slot 1's first state; slot `k` starts `states_per_slot * (k-1)` later.
     pub first_state: usize,
+    /// Map-building initialisation, when the block declares one.
+    pub init: Option<SlotInitInfo>,
+    /// Initial standard deviation of each state of an unused slot.
+    pub unused_sigma: Vec<f64>,
+}
+
+/// A checked slot initialisation (expressed for slot 1; rename `_1` to `_k` for slot k).
+#[derive(Clone, Debug)]
+pub struct SlotInitInfo {
+    /// Inputs supplied with the initialisation.
+    pub inputs: Vec<InputInfo>,
+    /// Local definitions in dependency order (names unsuffixed).
+    pub definitions: Vec<Definition>,
+    /// The referenced position as a function of true quantities (3-vector), with the block's
+    /// own names unsuffixed: lower it with the slot's names bound.
+    pub position: Expr,
+    /// Noisy scalar inputs and their standard deviations (SI).
+    pub noise: Vec<(String, f64)>,
 }
 
 impl Model {

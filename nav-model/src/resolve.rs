@@ -1342,6 +1342,130 @@ impl<'a> Resolver<'a> {
                 gate,
             });
         }
+        // Slot initialisation (map-building).
+        let mut init_draft: Option<SlotInitInfo> = None;
+        if let Some(init) = &block.init {
+            if !is_slot {
+                self.diags.push(
+                    Diagnostic::new("model::init-not-slot", format!("block `{}` has `init` but no `slot`", block.name))
+                        .at(block.name.loc())
+                        .help("only slot blocks are initialised per slot; add `slot: \"...\"` or remove `init`"),
+                );
+            }
+            let mut iscope = scope.clone();
+            let mut ishapes = shapes.clone();
+            let mut inputs = vec![];
+            for i in &init.inputs {
+                declare_into(
+                    &mut iscope,
+                    &i.name,
+                    Sym::Input(shape_of(i.shape)),
+                    self.diags,
+                );
+                ishapes.insert(i.name.value.clone(), shape_of(i.shape));
+                inputs.push(InputInfo {
+                    name: i.name.value.clone(),
+                    shape: shape_of(i.shape),
+                    unit: opt(&i.unit),
+                    doc: opt(&i.doc),
+                    block: block_name.clone(),
+                });
+            }
+            for d in &init.definitions {
+                if let Some(eq) = d.as_str().find('=') {
+                    let name = d.as_str()[..eq].trim();
+                    if is_identifier(name) {
+                        declare_into(
+                            &mut iscope,
+                            &d.with_value(name),
+                            Sym::Definition,
+                            self.diags,
+                        );
+                    }
+                }
+            }
+            let mut pending = vec![];
+            for d in &init.definitions {
+                if let Some((name, expr, offset)) = self.parse_named(d) {
+                    pending.push(PendingDef {
+                        name,
+                        expr,
+                        text: d.clone(),
+                        offset,
+                        kind: DefinitionKind::Plain,
+                        doc: String::new(),
+                        block: block_name.clone(),
+                    });
+                }
+            }
+            let defs = self.order_and_shape(pending, &iscope, &mut ishapes);
+            let mut noise = vec![];
+            for n in &init.noise {
+                match ishapes.get(n.input.as_str()) {
+                    Some(Shape::Scalar) if init.inputs.iter().any(|i| i.name == n.input) => {
+                        if let Some(v) = self.constant(
+                            &n.sigma,
+                            Shape::Scalar,
+                            "initialisation noise sigma",
+                            Positivity::Positive,
+                        ) {
+                            noise.push((n.input.value.clone(), v[0]));
+                        }
+                    }
+                    _ => self.diags.push(
+                        Diagnostic::new(
+                            "model::init-noise",
+                            format!("`{}` is not a scalar input of `init`", n.input),
+                        )
+                        .at(n.input.loc())
+                        .help("list noisy scalar inputs declared under init.inputs"),
+                    ),
+                }
+            }
+            if let Some(e) = self.parse_expr(&init.position, 0) {
+                let vis = |n: &str| {
+                    iscope.contains_key(n) || ishapes.contains_key(n) || self.shapes.contains_key(n)
+                };
+                let cands = || {
+                    iscope
+                        .keys()
+                        .cloned()
+                        .chain(ishapes.keys().cloned())
+                        .collect::<Vec<_>>()
+                };
+                let unknown = unknown_symbols(&e, &init.position, 0, &vis, &cands);
+                if !unknown.is_empty() {
+                    unknown.into_iter().for_each(|d| self.diags.push(d));
+                } else {
+                    let lookup = |n: &str| {
+                        ishapes
+                            .get(n)
+                            .copied()
+                            .or_else(|| self.shapes.get(n).copied())
+                    };
+                    if !uses_failed(&e, &lookup) {
+                        match e.shape(&lookup) {
+                            Ok(Shape::Vector) if states_per_slot_of(block) == 3 => {
+                                init_draft = Some(SlotInitInfo { inputs, definitions: defs, position: e, noise });
+                            }
+                            Ok(Shape::Vector) => self.diags.push(
+                                Diagnostic::new(
+                                    "model::init-states",
+                                    "`init.position` gives 3 values but the slot does not have 3 states",
+                                )
+                                .at(init.position.loc())
+                                .help("a slot initialised from a position has one 3-vector state group"),
+                            ),
+                            Ok(other) => self.diags.push(
+                                Diagnostic::new("model::shape", format!("`init.position` is a {other}, not a 3-vector"))
+                                    .at(init.position.loc()),
+                            ),
+                            Err(e2) => self.push_expr_error(&init.position, 0, &e2, "model::shape"),
+                        }
+                    }
+                }
+            }
+        }
         if !self.diags.is_empty() {
             return;
         }
@@ -1461,12 +1585,23 @@ impl<'a> Resolver<'a> {
             }
         }
         if let (true, Some(slot)) = (is_slot, &block.slot) {
+            let unused_sigma = drafts.iter().flat_map(|g| {
+                (0..g.components.len()).map(move |c| {
+                    if g.sigma.len() == 3 {
+                        g.sigma[c]
+                    } else {
+                        g.sigma[0]
+                    }
+                })
+            });
             out.slots.push(SlotBlock {
                 block: block_name.clone(),
                 slot: slot.value.clone(),
                 count,
                 states_per_slot,
                 first_state,
+                init: init_draft,
+                unused_sigma: unused_sigma.collect(),
             });
         }
         // Every measurement must touch a state.
@@ -1898,4 +2033,19 @@ fn unknown_symbols(
 /// error was already reported. Checking further would only repeat that error.
 fn uses_failed(expr: &Expr, lookup: &dyn Fn(&str) -> Option<Shape>) -> bool {
     expr.symbols().iter().any(|(n, _)| lookup(n).is_none())
+}
+
+/// Scalar states per slot of a block.
+fn states_per_slot_of(block: &Block) -> usize {
+    block
+        .states
+        .iter()
+        .map(|s| {
+            if s.components.is_empty() {
+                1
+            } else {
+                s.components.len()
+            }
+        })
+        .sum()
 }

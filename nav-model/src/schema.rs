@@ -47,6 +47,40 @@ pub struct Block {
     /// Measurement models, each the physical function of the true state.
     #[serde(default)]
     pub measurements: Vec<Measurement>,
+    /// For a slot block: how a slot is initialised from the INS at first sight
+    /// (map-building mode).
+    #[serde(default)]
+    pub init: Option<SlotInit>,
+}
+
+/// Map-building initialisation of a slot: the slot's states are the error of a reference
+/// computed from the nominal solution, `error = position(nominal) - position(true)`, so the
+/// initial covariance follows from the Jacobian of `position` with respect to the error states
+/// (and to the noisy inputs listed in `noise`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlotInit {
+    /// Inputs of the initialisation (the image point, the terrain height, ...).
+    #[serde(default)]
+    pub inputs: Vec<Input>,
+    /// Local sub-expressions, each `"name = expression"`.
+    #[serde(default)]
+    pub definitions: Vec<Text>,
+    /// The referenced position as a function of TRUE quantities and the inputs (3-vector).
+    pub position: Text,
+    /// Inputs that carry measurement noise, with their standard deviations.
+    #[serde(default)]
+    pub noise: Vec<InitNoise>,
+}
+
+/// A noisy input of a slot initialisation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitNoise {
+    /// Name of a scalar input of the initialisation.
+    pub input: Text,
+    /// Its standard deviation (expression of parameters).
+    pub sigma: Text,
 }
 
 /// A model file (`models/*.ron`): a class profile composing blocks and setting their parameters.

@@ -11,7 +11,12 @@
 pub mod math;
 
 pub mod camera;
+pub mod filter;
 pub mod geodesy;
 pub mod gnss;
 pub mod ins;
+pub mod integrity;
+pub mod landmarks;
 pub mod quat;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;

@@ -37,6 +37,10 @@ pub enum Command {
         /// Model file (e.g. models/tactical.ron).
         #[arg(long)]
         model: PathBuf,
+        /// Also synthesise the filter and print sizes, nonzeros of every matrix, the pattern of
+        /// P, and op counts per function beside a dense EKF's.
+        #[arg(long)]
+        stats: bool,
     },
     /// List the target profiles.
     Targets,
@@ -62,7 +66,7 @@ pub fn run(args: impl IntoIterator<Item = impl Into<OsString> + Clone>, io: &mut
         }
     };
     match cli.command {
-        Command::Check { model } => check(&model, io),
+        Command::Check { model, stats } => check(&model, stats, io),
         Command::Targets => {
             let _ = write!(io.out, "{}", targets_table());
             0
@@ -70,11 +74,29 @@ pub fn run(args: impl IntoIterator<Item = impl Into<OsString> + Clone>, io: &mut
     }
 }
 
-fn check(path: &Path, io: &mut Io<'_>) -> i32 {
+fn check(path: &Path, stats: bool, io: &mut Io<'_>) -> i32 {
     match nav_model::load_model(path) {
         Ok(model) => {
             let _ = write!(io.out, "{}", nav_model::report::summary(&model));
-            0
+            if !stats {
+                return 0;
+            }
+            let started = std::time::Instant::now();
+            match nav_synth::synthesize(&model, &nav_synth::SynthOptions::default()) {
+                Ok(s) => {
+                    let _ = writeln!(
+                        io.out,
+                        "\nsynthesised in {:.0} ms",
+                        started.elapsed().as_secs_f64() * 1e3
+                    );
+                    let _ = write!(io.out, "{}", nav_synth::stats::report(&s));
+                    0
+                }
+                Err(e) => {
+                    let _ = writeln!(io.err, "error: synthesis of {} failed: {e}", path.display());
+                    1
+                }
+            }
         }
         Err(diags) => {
             let _ = write!(io.err, "{}", diags.render(io.color));
