@@ -56,3 +56,22 @@ fn targets_lists_every_profile() {
         assert!(s.contains(t), "{s}");
     }
 }
+
+#[test]
+fn check_stats_prints_the_three_cycle_figures() {
+    let out = navsynth(&["check", "--model", "models/tactical.ron", "--stats"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    for needle in [
+        "IR ops",
+        "dense EKF ops",
+        "structural lower bound",
+        "pattern of P",
+        "nonzeros: F",
+    ] {
+        assert!(
+            out.stdout.contains(needle),
+            "missing `{needle}` in\n{}",
+            out.stdout
+        );
+    }
+}

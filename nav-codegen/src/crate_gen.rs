@@ -14,7 +14,9 @@ use quote::quote;
 
 use crate::emit::{emit, EmitSettings, EmittedBody, InputRead, RealKind};
 use crate::layout::CovLayout;
-use crate::names::{camel, ident, parse_input, parse_output, snake, upper, OutputName, Variable};
+use crate::names::{
+    camel, doc_text, ident, lit, parse_input, parse_output, snake, upper, OutputName, Variable,
+};
 use crate::CodegenError;
 
 /// Figures about the generated code, for the README and reports.
@@ -72,6 +74,7 @@ impl InputStruct {
 
     fn tokens(&self, doc: &str, real: &TokenStream) -> TokenStream {
         let name = &self.name;
+        let struct_doc = doc_text(doc);
         let fields = self.fields.iter().map(|(info, field)| {
             let ty = match info.shape {
                 Shape::Scalar => quote!(#real),
@@ -90,10 +93,11 @@ impl InputStruct {
                 doc.push_str(", row-major");
             }
             doc.push('.');
+            let doc = doc_text(&doc);
             quote!(#[doc = #doc] pub #field: #ty,)
         });
         quote! {
-            #[doc = #doc]
+            #[doc = #struct_doc]
             #[derive(Clone, Copy, Debug, Default, PartialEq)]
             pub struct #name { #(#fields)* }
         }
@@ -248,9 +252,10 @@ impl Gen<'_> {
             holder,
         };
         match var {
-            Variable::State(i) if i < self.synthesis.n => {
-                Ok(internal(format!("x{i}"), quote!(self.x[#i])))
-            }
+            Variable::State(i) if i < self.synthesis.n => Ok(internal(format!("x{i}"), {
+                let i = lit(i);
+                quote!(self.x[#i])
+            })),
             Variable::Covariance(i, j) => {
                 let k = self
                     .layout
@@ -259,7 +264,10 @@ impl Gen<'_> {
                         function: f.name.clone(),
                         name: name.to_owned(),
                     })?;
-                Ok(internal(format!("p{i}_{j}"), quote!(self.p[#k])))
+                Ok(internal(format!("p{i}_{j}"), {
+                    let k = lit(k);
+                    quote!(self.p[#k])
+                }))
             }
             Variable::TimeStep if f.kind == FunctionKind::Predict => Ok(InputRead {
                 local: "dt".into(),
@@ -268,9 +276,14 @@ impl Gen<'_> {
                 direct: true,
                 holder: "dt",
             }),
-            Variable::Measured(k) if matches!(f.kind, FunctionKind::Update { .. }) => {
-                Ok(external(format!("z_{k}"), quote!(z[#k]), "z"))
-            }
+            Variable::Measured(k) if matches!(f.kind, FunctionKind::Update { .. }) => Ok(external(
+                format!("z_{k}"),
+                {
+                    let k = lit(k);
+                    quote!(z[#k])
+                },
+                "z",
+            )),
             Variable::Named { base, components } => {
                 if base == "sigma_map" && matches!(f.kind, FunctionKind::InitMapBased { .. }) {
                     return Ok(InputRead {
@@ -295,7 +308,10 @@ impl Gen<'_> {
                 let (info, field_ident) = field;
                 let read = match (info.shape, components.as_slice()) {
                     (Shape::Scalar, []) => quote!(#holder.#field_ident),
-                    (Shape::Vector, [k]) if *k < 3 => quote!(#holder.#field_ident[#k]),
+                    (Shape::Vector, [k]) if *k < 3 => {
+                        let k = lit(*k);
+                        quote!(#holder.#field_ident[#k])
+                    }
                     (Shape::Matrix, [r, c]) if *r < 3 && *c < 3 => {
                         quote!(#holder.#field_ident[#r][#c])
                     }
@@ -363,7 +379,10 @@ impl Gen<'_> {
                     }
                     if !unchanged(&format!("x{i}")) {
                         keep[position] = true;
-                        writes.push((position, quote!(self.x[#i])));
+                        writes.push((position, {
+                            let i = lit(i);
+                            quote!(self.x[#i])
+                        }));
                     }
                 }
                 OutputName::NewCovariance(i, j) => {
@@ -376,7 +395,10 @@ impl Gen<'_> {
                             })?;
                     if !unchanged(&format!("P{}_{}", i.min(j), i.max(j))) {
                         keep[position] = true;
-                        writes.push((position, quote!(self.p[#k])));
+                        writes.push((position, {
+                            let k = lit(k);
+                            quote!(self.p[#k])
+                        }));
                     }
                 }
                 OutputName::Innovation(k) => {
@@ -536,7 +558,8 @@ impl Gen<'_> {
             if method.innovation_form {
                 let locals: Vec<Ident> =
                     (0..d).map(|k| ident(&format!("innovation_{k}"))).collect();
-                params.push(quote!(innovation: [#real; #d]));
+                let dl = lit(d);
+                params.push(quote!(innovation: [#real; #dl]));
                 given.push(quote!(let [#(#locals),*] = innovation;));
                 let mut checks = locals.iter().map(|l| quote!(#l.is_finite()));
                 let first = checks.next();
@@ -545,7 +568,8 @@ impl Gen<'_> {
                 );
             } else {
                 let name = if used("z") { quote!(z) } else { quote!(_z) };
-                params.push(quote!(#name: [#real; #d]));
+                let dl = lit(d);
+                params.push(quote!(#name: [#real; #dl]));
             }
         }
         if method.params.dt {
@@ -559,7 +583,12 @@ impl Gen<'_> {
             };
             params.push(quote!(#name: #real));
         }
-        let bindings = &body.bindings;
+        let temporaries = if body.temporaries > 0 {
+            let size = lit(body.temporaries);
+            quote!(let mut t = [#zero; #size];)
+        } else {
+            TokenStream::new()
+        };
         let mut checks = Vec::new();
         for chunk in body.external.chunks(64) {
             let terms = chunk.iter().map(|e| quote!(#e.is_finite()));
@@ -611,7 +640,7 @@ impl Gen<'_> {
             quote!(#target = #v;)
         });
         let name = &method.name;
-        let doc = &method.doc;
+        let doc = doc_text(&method.doc);
         let outcome;
         let ret;
         if let Some((measurement, dim)) = method.update {
@@ -643,14 +672,17 @@ impl Gen<'_> {
             ret = quote!(Ok(()));
         }
         let ret_ty = match method.update {
-            Some((_, dim)) => quote!(Result<Outcome<#real, #dim>, FilterError>),
+            Some((_, dim)) => {
+                let dim = lit(dim);
+                quote!(Result<Outcome<#real, #dim>, FilterError>)
+            }
             None => quote!(Result<(), FilterError>),
         };
         quote! {
             #[doc = #doc]
             pub fn #name(&mut self, #(#params),*) -> #ret_ty {
                 #(#given)*
-                #(#bindings)*
+                #temporaries
                 #(#checks)*
                 #(#statements)*
                 #outcome
@@ -669,8 +701,8 @@ impl Gen<'_> {
     ) -> Result<FilterSource, CodegenError> {
         let model = self.model;
         let real = &self.real_ty;
-        let n = self.synthesis.n;
-        let np = self.layout.len();
+        let n = lit(self.synthesis.n);
+        let np = lit(self.layout.len());
         let zero = self.zero();
 
         // State index constants.
@@ -687,7 +719,7 @@ impl Gen<'_> {
                 });
             }
             let c = ident(&c);
-            let i = s.index;
+            let i = lit(s.index);
             let doc = format!(
                 "`{}` ({}, {}, block `{}`).",
                 s.name,
@@ -695,6 +727,7 @@ impl Gen<'_> {
                 group_doc(model, s.group),
                 s.block
             );
+            let doc = doc_text(&doc);
             idx_items.push(quote!(#[doc = #doc] pub const #c: usize = #i;));
         }
         let names = model.states.iter().map(|s| s.name.as_str());
@@ -702,7 +735,7 @@ impl Gen<'_> {
         // Packed covariance tables and the initial covariance.
         let row_start = self.layout.row_start().iter().map(|&k| k as u16);
         let cols = self.layout.entries().iter().map(|&(_, j)| j as u16);
-        let mut initial = Vec::with_capacity(np);
+        let mut initial = Vec::with_capacity(self.layout.len());
         for &(i, j) in self.layout.entries() {
             if i == j {
                 let sigma = model.states[i].sigma;
@@ -735,6 +768,7 @@ impl Gen<'_> {
             } else {
                 Ok(quote!(#real::INFINITY))
             };
+            let doc = doc_text(&doc);
             value.map(|v| quote!(#[doc = #doc] pub const #c: super::Real = #v;))
         });
         let gates: Vec<TokenStream> = gates.collect::<Result<_, _>>()?;
@@ -765,7 +799,7 @@ impl Gen<'_> {
 
         // Methods.
         let mut stats = CodeStats {
-            cov_entries: np,
+            cov_entries: self.layout.len(),
             functions: Vec::new(),
         };
         let mut methods = Vec::new();
@@ -820,7 +854,11 @@ impl Gen<'_> {
         if !landmark.is_empty() {
             traits.push("LandmarkFilter".into());
         }
-        let lints = quote!(#[allow(clippy::too_many_lines, clippy::excessive_precision, clippy::approx_constant, clippy::unreadable_literal, clippy::neg_multiply, clippy::double_neg)]);
+        // Lints that straight-line generated code trips by its nature: functions of thousands
+        // of lines, constants printed with every digit the model gave (some close to pi),
+        // `t[k] = t[k] op v` from reusing temporary slots, and `x * -1.0` when a product
+        // with a negative constant is emitted as it is.
+        let lints = quote!(#[allow(clippy::too_many_lines, clippy::excessive_precision, clippy::approx_constant, clippy::unreadable_literal, clippy::neg_multiply, clippy::assign_op_pattern)]);
 
         let items = quote! {
             use nav_runtime::filter::{ErrorStateFilter, FilterError, Outcome};
@@ -1089,11 +1127,11 @@ impl Gen<'_> {
         );
         quote! {
             impl GnssFilter for Filter {
-                fn update_pseudorange(&mut self, inputs: &Inputs, r_sat: [#real; 3], innovation: #real) -> Result<Outcome<#real, 1>, FilterError> {
-                    self.#pr_fn(inputs, &#pr_s { #pr_r: r_sat }, [innovation])
+                fn update_pseudorange(&mut self, inputs: &Inputs, #pr_r: [#real; 3], innovation: #real) -> Result<Outcome<#real, 1>, FilterError> {
+                    self.#pr_fn(inputs, &#pr_s { #pr_r }, [innovation])
                 }
-                fn update_pseudorange_rate(&mut self, inputs: &Inputs, r_sat: [#real; 3], v_sat: [#real; 3], innovation: #real) -> Result<Outcome<#real, 1>, FilterError> {
-                    self.#prr_fn(inputs, &#prr_s { #prr_r: r_sat, #prr_v: v_sat }, [innovation])
+                fn update_pseudorange_rate(&mut self, inputs: &Inputs, #prr_r: [#real; 3], #prr_v: [#real; 3], innovation: #real) -> Result<Outcome<#real, 1>, FilterError> {
+                    self.#prr_fn(inputs, &#prr_s { #prr_r, #prr_v }, [innovation])
                 }
                 fn clock_errors(&self) -> (#real, #real) {
                     (self.x[#clk], self.x[#clkd])
@@ -1187,6 +1225,7 @@ impl Gen<'_> {
                 args.push(quote!(init));
             }
             if let Some(d) = params.z {
+                let d = lit(d);
                 decl.push(quote!(z: [#real; #d]));
                 args.push(quote!(z));
             }
@@ -1194,16 +1233,17 @@ impl Gen<'_> {
                 decl.push(quote!(sigma_map: #real));
                 args.push(quote!(sigma_map));
             }
-            let ret = match params.z {
+            let ret = match params.z.map(lit) {
                 Some(d) => quote!(Result<Outcome<#real, #d>, FilterError>),
                 None => quote!(Result<(), FilterError>),
             };
             let arms = members.iter().map(|(slot, name)| {
-                let index = (*slot as usize).saturating_sub(1);
+                let index = lit((*slot as usize).saturating_sub(1));
                 let f = ident(name);
                 quote!(#index => self.#f(#(#args),*),)
             });
             let name = ident(&family);
+            let doc = doc_text(&doc);
             out.extend(quote! {
                 #[doc = #doc]
                 pub fn #name(&mut self, #(#decl),*) -> #ret {
@@ -1271,7 +1311,7 @@ impl Gen<'_> {
             return TokenStream::new();
         }
         let real = &self.real_ty;
-        let slots = block.count as usize;
+        let slots = lit(block.count as usize);
         let meas_name = &meas.name;
         let p_field = &meas.fields[0].1;
         let init_arg = match self.init_structs.get(&bi) {

@@ -6,7 +6,7 @@
 //! every local it binds is read (no unused-variable warnings) and that nothing is computed
 //! that no kept output needs (dead code after substitutions is dropped).
 
-use std::collections::{BTreeSet, HashMap, HashSet};
+use std::collections::{BTreeSet, HashMap};
 
 use nav_synth::graph::{BinaryOp, UnaryOp};
 use nav_synth::program::{Instruction, Operand, Program};
@@ -138,13 +138,14 @@ pub struct EmitSettings {
 /// The emitted pieces of one function.
 #[derive(Clone, Debug, Default)]
 pub struct EmittedBody {
-    /// `let local = read;` for every input that is read.
-    pub bindings: Vec<TokenStream>,
-    /// External values that are read (locals or parameters), to check for finiteness.
+    /// Size of the temporaries array `t` (0: no array needed).
+    pub temporaries: usize,
+    /// External values that are read (read expressions or parameters), to check for
+    /// finiteness.
     pub external: Vec<TokenStream>,
     /// Holders ([`InputRead::holder`]) of the inputs that are read.
     pub holders: BTreeSet<&'static str>,
-    /// `let tN = ...;`, in order.
+    /// `t[slot] = ...;`, in order.
     pub statements: Vec<TokenStream>,
     /// The value of each kept output (`None` for outputs not kept).
     pub outputs: Vec<Option<TokenStream>>,
@@ -270,8 +271,9 @@ pub fn emit(
     }
 
     let mut body = EmittedBody::default();
-    // Input locals, unique and distinct from temporaries `tN`.
-    let mut taken: HashSet<String> = HashSet::new();
+    // Inputs are read where they are used (no `let` per input): thousands of nested `let`
+    // scopes overflow the compiler's debug-info recursion, and reads of `self` stay valid
+    // because nothing is written before every value is computed.
     let mut input_expr: Vec<Option<TokenStream>> = vec![None; program.inputs.len()];
     for (i, used) in input_used.iter().enumerate() {
         if !used {
@@ -281,34 +283,85 @@ pub fn emit(
             message: format!("no read given for input {i}"),
         })?;
         body.holders.insert(read.holder);
-        if read.direct {
+        let expr = if read.direct {
             let name = ident(&read.local);
-            if read.external {
-                body.external.push(quote!(#name));
-            }
-            input_expr[i] = Some(quote!(#name));
-            continue;
-        }
-        let mut local = read.local.clone();
-        let looks_like_temp = local.len() > 1
-            && local.starts_with('t')
-            && local[1..].bytes().all(|b| b.is_ascii_digit());
-        if looks_like_temp {
-            local.push_str("_in");
-        }
-        let base = local.clone();
-        let mut counter = 1;
-        while !taken.insert(local.clone()) {
-            counter += 1;
-            local = format!("{base}_{counter}");
-        }
-        let name = ident(&local);
-        let source = &read.read;
-        body.bindings.push(quote!(let #name = #source;));
+            quote!(#name)
+        } else {
+            read.read.clone()
+        };
         if read.external {
-            body.external.push(quote!(#name));
+            body.external.push(expr.clone());
         }
-        input_expr[i] = Some(quote!(#name));
+        input_expr[i] = Some(expr);
+    }
+
+    // Temporaries live in one array `t`, slots reused once a value is dead (the same
+    // reason as above, and it bounds the stack to the peak number of live values).
+    let mut slot_of: Vec<Option<usize>> = vec![None; n];
+    {
+        let mut last_read = vec![usize::MAX; n]; // usize::MAX: read by an output (kept to the end)
+        let mut read_by_output = vec![false; n];
+        for (output, &kept) in program.outputs.iter().zip(keep) {
+            if let (true, Operand::Temp(t)) = (kept, output.source) {
+                if let Some(flag) = read_by_output.get_mut(t as usize) {
+                    *flag = true;
+                }
+            }
+        }
+        let emitted = |i: usize, plan: &[Plan]| matches!(plan[i], Plan::Plain | Plan::Fma { .. });
+        for i in 0..n {
+            if !emitted(i, &plan) {
+                continue;
+            }
+            let mut reads_of = |operand: Operand| {
+                if let Operand::Temp(t) = operand {
+                    if !overrides.contains_key(&t) {
+                        last_read[t as usize] = i;
+                    }
+                }
+            };
+            match plan[i] {
+                Plan::Fma { mul, addend, .. } => {
+                    for operand in program.instructions[mul as usize].operands() {
+                        reads_of(operand);
+                    }
+                    reads_of(addend);
+                }
+                _ => {
+                    for operand in program.instructions[i].operands() {
+                        reads_of(operand);
+                    }
+                }
+            }
+        }
+        let mut free: Vec<usize> = Vec::new();
+        let mut slots = 0usize;
+        let mut dying: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for i in 0..n {
+            if emitted(i, &plan) && !read_by_output[i] && last_read[i] != usize::MAX {
+                dying[last_read[i]].push(i);
+            }
+        }
+        for i in 0..n {
+            if !emitted(i, &plan) {
+                continue;
+            }
+            // Operands dying here free their slots before the result takes one: `t[3] =
+            // t[3] * t[4]` reads before it writes, so reuse is safe.
+            for &d in &dying[i] {
+                if let Some(slot) = slot_of[d] {
+                    free.push(slot);
+                }
+            }
+            // Lowest free slot first, for stable, readable numbering.
+            free.sort_unstable_by(|a, b| b.cmp(a));
+            let slot = free.pop().unwrap_or_else(|| {
+                slots += 1;
+                slots - 1
+            });
+            slot_of[i] = Some(slot);
+        }
+        body.temporaries = slots;
     }
 
     let constants: Vec<Literal> = program
@@ -345,8 +398,13 @@ pub fn emit(
                     let e = match overrides.get(&t) {
                         Some(e) => e.clone(),
                         None => {
-                            let name = ident(&format!("t{t}"));
-                            quote!(#name)
+                            let slot = slot_of
+                                .get(t as usize)
+                                .copied()
+                                .flatten()
+                                .ok_or_else(missing)?;
+                            let slot = proc_macro2::Literal::usize_unsuffixed(slot);
+                            quote!(t[#slot])
                         }
                     };
                     Ok(if negate { quote!(-#e) } else { e })
@@ -410,8 +468,11 @@ pub fn emit(
                 quote!(#f(#a, #b, #c))
             }
         };
-        let name = ident(&format!("t{index}"));
-        body.statements.push(quote!(let #name = #value;));
+        let slot = slot_of[index].ok_or_else(|| CodegenError::Internal {
+            message: format!("instruction {index} has no slot"),
+        })?;
+        let slot = proc_macro2::Literal::usize_unsuffixed(slot);
+        body.statements.push(quote!(t[#slot] = #value;));
         body.operations += 1;
     }
 
@@ -453,12 +514,12 @@ mod tests {
             .inputs
             .iter()
             .map(|input| {
-                let name = ident(&input.name);
+                // Direct reads print as the bare name, which keeps the expectations short.
                 InputRead {
                     local: input.name.clone(),
-                    read: quote!(src.#name),
+                    read: TokenStream::new(),
                     external: true,
-                    direct: false,
+                    direct: true,
                     holder: "src",
                 }
             })
@@ -467,7 +528,7 @@ mod tests {
 
     fn text(body: &EmittedBody) -> String {
         let mut s = String::new();
-        for t in body.bindings.iter().chain(&body.statements) {
+        for t in &body.statements {
             s.push_str(&t.to_string());
             s.push('\n');
         }
@@ -565,12 +626,16 @@ mod tests {
         };
         let body = emit(&p, &reads(&p), &[true, false], &HashMap::new(), settings).unwrap();
         let t = text(&body);
-        assert_eq!(body.bindings.len(), 1, "{t}");
+        assert_eq!(body.external.len(), 1, "{t}");
         assert!(t.contains("libm :: sin (a)"), "{t}");
-        assert!(!t.contains('b'), "{t}");
+        assert_eq!(body.external[0].to_string(), "a", "only `a` is read");
         let body = emit(&p, &reads(&p), &[false, true], &HashMap::new(), settings).unwrap();
         let t = text(&body);
-        assert!(t.contains("b * (- 2.0_f64)"), "{t}");
+        assert!(!t.contains("sin"), "{t}");
+        assert!(
+            t.contains("b * (- 2.0_f64)") || t.contains("(- 2.0_f64) * b"),
+            "{t}"
+        );
     }
 
     #[test]
@@ -596,7 +661,7 @@ mod tests {
         let body = emit(&p, &reads(&p), &[false, true], &overrides, settings).unwrap();
         let t = text(&body);
         assert!(!t.contains("sqrt") && !t.contains('z'), "{t}");
-        assert!(t.contains("given * a"), "{t}");
+        assert!(t.contains("given * a") || t.contains("a * given"), "{t}");
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! Naming: parsing the program variable names of `docs/filter-ir.md` into what they refer to,
 //! and turning model names into Rust identifiers of the generated crate.
 
-use proc_macro2::{Ident, Span};
+use proc_macro2::{Ident, Literal, Span};
 
 /// What a program input or output name refers to, before it is tied to a model.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -235,4 +235,14 @@ mod tests {
             assert!(syn::parse_str::<syn::Ident>(name).is_ok(), "{name}");
         }
     }
+}
+
+/// An unsuffixed integer literal (`3`, not `3usize`).
+pub fn lit(value: usize) -> Literal {
+    Literal::usize_unsuffixed(value)
+}
+
+/// Doc text with the leading space `///` comments have.
+pub fn doc_text(text: &str) -> String {
+    format!(" {text}")
 }

@@ -38,6 +38,10 @@ pub struct SynthOptions {
     pub simplify: bool,
     /// egg limits per entry (counted, never timed).
     pub simplify_limits: Limits,
+    /// What to keep when a limit stops egg: the unsimplified entry (the default), or the
+    /// cheapest form found so far (sound too: an interrupted e-graph holds only proven
+    /// equalities, and counted limits keep it deterministic).
+    pub on_limit: OnLimit,
 }
 
 impl Default for SynthOptions {
@@ -48,6 +52,7 @@ impl Default for SynthOptions {
                 iterations: 8,
                 nodes: 5_000,
             },
+            on_limit: OnLimit::FallBack,
         }
     }
 }
@@ -341,8 +346,8 @@ fn bind_slot_locals(
 }
 
 impl Derivation {
-    /// Simplify every distinct nonzero Jacobian entry with egg (counted limits; the best form
-    /// found is kept only when cheaper).
+    /// Simplify every distinct nonzero Jacobian entry with egg (counted limits; a result is
+    /// kept only when cheaper, and per `opts.on_limit` when a limit stopped the run).
     fn simplify(&mut self, opts: &SynthOptions) {
         let simplifier = Simplifier::new(SimplifyOptions {
             limits: opts.simplify_limits,

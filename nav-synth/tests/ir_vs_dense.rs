@@ -1,0 +1,685 @@
+//! Proves that the synthesised filter programs (predict, every sequential scalar update, the
+//! landmark initialisations and drop), run by the IR interpreter, equal a dense reference EKF
+//! written here with nalgebra on the same model and inputs, to 1e-9 relative, over random steps
+//! of tactical.ron.
+//!
+//! The dense side takes numeric F, G, H and h(nominal) from graph-evaluating the `Derivation`
+//! (proven against the model's own expressions by `jacobians_fd.rs`) and computes everything
+//! else itself: Phi and Qd by the model's discretisation method, P' = Phi P Phi^T + Qd, the
+//! textbook sequential scalar update over full dense matrices, and the slot augmentation as a
+//! dense T P T^T + E Jn Jn^T E^T. So it checks the IR's structure exploitation, its program
+//! generation and naming, and its algebra.
+//!
+//! Comparison: |ir - dense| <= 1e-9 max(|ir|, |dense|, scale); for a covariance entry (i, j)
+//! scale = sqrt(P_ii P_jj) of the prior or of the result, whichever is larger (an update that
+//! shrinks a 1e10 m^2 clock variance to 9 m^2 loses the digits of the prior in ANY
+//! implementation, so the prior's size is the rounding scale); for a state, sqrt(P_ii); for an
+//! innovation, the square root of its variance. Each function is compared from the same prior:
+//! after every comparison the IR side continues from the dense result, so each check is of one
+//! step and differences cannot accumulate.
+
+mod common;
+
+use std::collections::HashMap;
+
+use common::{load, measurement_inputs, random_operating_point, OperatingPoint, VarValues};
+use nalgebra::{DMatrix, DVector};
+use nav_model::schema::Discretisation;
+use nav_model::Model;
+use nav_synth::derive::{derive, Derivation};
+use nav_synth::structure::Pattern;
+use nav_synth::{synthesize, FilterFunction, FunctionKind, SynthOptions, Synthesis};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Relative tolerance of the brief.
+const TOLERANCE: f64 = 1e-9;
+
+/// A filter state: error-state estimate and covariance.
+#[derive(Clone, Debug)]
+struct State {
+    x: DVector<f64>,
+    p: DMatrix<f64>,
+}
+
+/// The model's initial state: zero estimate, diagonal covariance of the states' sigmas (unused
+/// landmark slots at their unused sigma).
+fn initial_state(model: &Model) -> State {
+    let n = model.n_states();
+    let mut p = DMatrix::zeros(n, n);
+    for s in &model.states {
+        p[(s.index, s.index)] = s.sigma * s.sigma;
+    }
+    State {
+        x: DVector::zeros(n),
+        p,
+    }
+}
+
+/// Everything one test needs: model, derivation (for numeric matrices), synthesis (programs).
+struct Fixture {
+    model: Model,
+    d: Derivation,
+    syn: Synthesis,
+}
+
+fn fixture(discretisation: Option<Discretisation>) -> Fixture {
+    let mut model = load("tactical");
+    if let Some(m) = discretisation {
+        model.filter.discretisation = m;
+    }
+    let d = derive(&model, &SynthOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let syn = synthesize(&model, &SynthOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    Fixture { model, d, syn }
+}
+
+impl Fixture {
+    fn function(&self, kind: &FunctionKind) -> &FilterFunction {
+        self.syn
+            .functions
+            .iter()
+            .find(|f| &f.kind == kind)
+            .unwrap_or_else(|| panic!("no function {kind:?}"))
+    }
+}
+
+// ---- the IR side ----------------------------------------------------------------------------
+
+/// Parses `x<i>`.
+fn state_index(name: &str) -> Option<usize> {
+    name.strip_prefix('x')
+        .filter(|r| r.bytes().all(|b| b.is_ascii_digit()))
+        .and_then(|r| r.parse().ok())
+}
+
+/// Parses `P<i>_<j>`.
+fn cov_index(name: &str) -> Option<(usize, usize)> {
+    let (i, j) = name.strip_prefix('P')?.split_once('_')?;
+    Some((i.parse().ok()?, j.parse().ok()?))
+}
+
+/// Runs one filter function on `state` with the other inputs from `extra` (by the names of
+/// `docs/filter-ir.md`); returns the outputs by name. Panics on an input it cannot name, on a
+/// covariance input with i > j or outside the structural pattern.
+fn run(
+    func: &FilterFunction,
+    pattern: &Pattern,
+    state: &State,
+    extra: &VarValues,
+) -> HashMap<String, f64> {
+    let inputs: Vec<f64> = func
+        .program
+        .inputs
+        .iter()
+        .map(|input| {
+            let name = input.name.as_str();
+            if let Some(i) = state_index(name) {
+                state.x[i]
+            } else if let Some((i, j)) = cov_index(name) {
+                assert!(
+                    i <= j && pattern.get(i, j),
+                    "{}: reads {name}, outside the upper pattern of P",
+                    func.name
+                );
+                state.p[(i, j)]
+            } else {
+                *extra
+                    .0
+                    .get(name)
+                    .unwrap_or_else(|| panic!("{}: no value for input `{name}`", func.name))
+            }
+        })
+        .collect();
+    let out = func
+        .program
+        .interpret(&inputs)
+        .unwrap_or_else(|e| panic!("{}: {e}", func.name));
+    func.program
+        .outputs
+        .iter()
+        .map(|o| o.name.clone())
+        .zip(out)
+        .collect()
+}
+
+/// Applies `new.x<i>` / `new.P<i>_<j>` outputs to a copy of `state`; absent ones are unchanged.
+fn apply(func: &FilterFunction, state: &State, outputs: &HashMap<String, f64>) -> State {
+    let mut s = state.clone();
+    for (name, &v) in outputs {
+        let Some(rest) = name.strip_prefix("new.") else {
+            continue;
+        };
+        if let Some(i) = state_index(rest) {
+            s.x[i] = v;
+        } else if let Some((i, j)) = cov_index(rest) {
+            assert!(i <= j, "{}: writes {name} below the diagonal", func.name);
+            s.p[(i, j)] = v;
+            s.p[(j, i)] = v;
+        } else {
+            panic!("{}: unknown output {name}", func.name);
+        }
+    }
+    s
+}
+
+// ---- the dense reference --------------------------------------------------------------------
+
+fn to_dmatrix(rows: &[Vec<f64>], cols: usize) -> DMatrix<f64> {
+    DMatrix::from_fn(rows.len(), cols, |i, j| rows[i][j])
+}
+
+/// Phi and Qd from numeric F and Q~ = G diag(q) G^T by `method`, written out here.
+fn dense_discretise(
+    method: Discretisation,
+    f: &DMatrix<f64>,
+    qc: &DMatrix<f64>,
+    dt: f64,
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    let n = f.nrows();
+    let id = DMatrix::<f64>::identity(n, n);
+    let fdt = f * dt;
+    match method {
+        Discretisation::FirstOrder => (&id + &fdt, qc * dt),
+        Discretisation::SecondOrder => {
+            let phi = &id + &fdt + &fdt * &fdt * 0.5;
+            let qd = qc * dt + (f * qc + qc * f.transpose()) * (dt * dt / 2.0);
+            (phi, qd)
+        }
+        Discretisation::VanLoan => {
+            // Phi = sum_{k<=5} (F dt)^k / k!; Qd = sum_{k<5} dt^(k+1)/(k+1)! M_k,
+            // M_0 = Q~, M_k = F M_(k-1) + M_(k-1) F^T (nav-synth/src/step.rs).
+            let mut phi = id.clone();
+            let mut term = id;
+            let mut qd = DMatrix::zeros(n, n);
+            let mut m = qc.clone();
+            let mut coef = 1.0;
+            for k in 0..5 {
+                coef *= dt / (k + 1) as f64;
+                qd += &m * coef;
+                m = f * &m + &m * f.transpose();
+                term = &term * &fdt / (k + 1) as f64;
+                phi += &term;
+            }
+            (phi, qd)
+        }
+    }
+}
+
+/// Numeric F and Q~ at the operating point.
+fn dense_f_qc(fx: &Fixture, vals: &VarValues) -> (DMatrix<f64>, DMatrix<f64>) {
+    let n = fx.d.n;
+    let f = to_dmatrix(&vals.eval_matrix(&fx.d, &fx.d.f), n);
+    let g = to_dmatrix(&vals.eval_matrix(&fx.d, &fx.d.g), fx.d.noise.len());
+    let q = DMatrix::from_diagonal(&DVector::from_iterator(
+        fx.d.noise.len(),
+        fx.d.noise.iter().map(|c| c.spectral_density),
+    ));
+    let qc = &g * q * g.transpose();
+    (f, qc)
+}
+
+fn dense_predict(
+    method: Discretisation,
+    f: &DMatrix<f64>,
+    qc: &DMatrix<f64>,
+    dt: f64,
+    s: &State,
+) -> State {
+    let (phi, qd) = dense_discretise(method, f, qc, dt);
+    State {
+        x: &phi * &s.x,
+        p: &phi * &s.p * phi.transpose() + qd,
+    }
+}
+
+/// The outcome of an update: prior innovations and variances, joint NIS.
+struct Outcome {
+    innovation: Vec<f64>,
+    variance: Vec<f64>,
+    nis: f64,
+}
+
+/// Textbook sequential scalar EKF update over dense matrices.
+fn dense_update(
+    h: &DMatrix<f64>,
+    predicted: &[f64],
+    r: &[f64],
+    z: &[f64],
+    prior: &State,
+) -> (State, Outcome) {
+    let mut s = prior.clone();
+    let mut nis = 0.0;
+    let mut innovation = vec![];
+    let mut variance = vec![];
+    for k in 0..h.nrows() {
+        let hk = h.row(k).clone_owned();
+        innovation.push(z[k] - predicted[k] - (&hk * &prior.x)[0]);
+        variance.push((&hk * &prior.p * hk.transpose())[0] + r[k]);
+        let y = z[k] - predicted[k] - (&hk * &s.x)[0];
+        let sk = (&hk * &s.p * hk.transpose())[0] + r[k];
+        let gain = &s.p * hk.transpose() / sk;
+        s.x += &gain * y;
+        s.p -= &gain * gain.transpose() * sk;
+        s.p = (&s.p + s.p.transpose()) * 0.5;
+        nis += y * y / sk;
+    }
+    (
+        s,
+        Outcome {
+            innovation,
+            variance,
+            nis,
+        },
+    )
+}
+
+/// Dense slot reset: rows of the slot in T are `slot_rows` (3 x n, slot columns must be zero),
+/// the rest identity; P' = T P T^T + E added E^T, x' = T x.
+fn dense_slot_reset(
+    slot: &[usize],
+    slot_rows: &DMatrix<f64>,
+    added: &DMatrix<f64>,
+    s: &State,
+) -> State {
+    let n = s.x.len();
+    let mut t = DMatrix::<f64>::identity(n, n);
+    let mut e = DMatrix::<f64>::zeros(n, slot.len());
+    for (a, &i) in slot.iter().enumerate() {
+        t.set_row(i, &slot_rows.row(a));
+        e[(i, a)] = 1.0;
+    }
+    State {
+        x: &t * &s.x,
+        p: &t * &s.p * t.transpose() + &e * added * e.transpose(),
+    }
+}
+
+// ---- comparison -----------------------------------------------------------------------------
+
+fn close(a: f64, b: f64, scale: f64) -> bool {
+    (a - b).abs() <= TOLERANCE * a.abs().max(b.abs()).max(scale)
+}
+
+/// Compares the IR result with the dense one; `prior` gives the rounding scale.
+fn compare_states(label: &str, prior: &State, ir: &State, dense: &State) -> Result<(), String> {
+    let n = prior.x.len();
+    let sd = |s: &State, i: usize| s.p[(i, i)].abs().sqrt();
+    for i in 0..n {
+        let scale = sd(prior, i).max(sd(dense, i));
+        if !close(ir.x[i], dense.x[i], scale) {
+            return Err(format!(
+                "{label}: x{i} ir {:e} dense {:e}",
+                ir.x[i], dense.x[i]
+            ));
+        }
+        for j in 0..n {
+            let scale = (sd(prior, i) * sd(prior, j)).max(sd(dense, i) * sd(dense, j));
+            if !close(ir.p[(i, j)], dense.p[(i, j)], scale) {
+                return Err(format!(
+                    "{label}: P{i}_{j} ir {:e} dense {:e} (scale {scale:e})",
+                    ir.p[(i, j)],
+                    dense.p[(i, j)]
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Per-step inputs by name: the model inputs of the operating point.
+fn step_values(fx: &Fixture, op: &OperatingPoint) -> VarValues {
+    VarValues::at_zero_error(&fx.model, op)
+}
+
+/// What one random step did, for the summary.
+#[derive(Default, Debug)]
+struct Counts {
+    predicts: usize,
+    updates: HashMap<String, usize>,
+    map_building: usize,
+    map_based: usize,
+    drops: usize,
+}
+
+/// Runs `steps` random steps (predict, random slot actions, random updates), comparing every
+/// function's IR result with the dense reference from the same prior.
+fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
+    let model = &fx.model;
+    let method = model.filter.discretisation;
+    let pattern = &fx.syn.structure.p;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut state = initial_state(model);
+    let mut counts = Counts::default();
+    let slot_block = model.slots.first().expect("tactical has landmark slots");
+    for step in 0..steps {
+        let op = random_operating_point(&mut rng, model);
+        let vals = step_values(fx, &op);
+
+        // Predict.
+        let dt = rng.random_range(0.01..0.2);
+        let (f, qc) = dense_f_qc(fx, &vals);
+        let dense = dense_predict(method, &f, &qc, dt, &state);
+        let func = fx.function(&FunctionKind::Predict);
+        let mut extra = vals.clone();
+        extra.0.insert("dt".into(), dt);
+        let ir = apply(func, &state, &run(func, pattern, &state, &extra));
+        compare_states(&format!("step {step} predict"), &state, &ir, &dense)
+            .unwrap_or_else(|e| panic!("{e}"));
+        // Entries predict cannot change are copied bit for bit by the dense product too.
+        let unchanged = &fx.syn.structure.p_predict_changes;
+        for i in 0..fx.d.n {
+            for j in 0..fx.d.n {
+                if !unchanged.get(i, j) {
+                    assert_eq!(
+                        dense.p[(i, j)],
+                        state.p[(i, j)],
+                        "step {step}: predict changed P{i}_{j}, outside p_predict_changes"
+                    );
+                }
+            }
+        }
+        state = dense;
+        counts.predicts += 1;
+
+        // Slot actions.
+        let k = rng.random_range(1..=slot_block.count);
+        let first = slot_block.first_state + (k as usize - 1) * slot_block.states_per_slot;
+        let slot: Vec<usize> = (first..first + slot_block.states_per_slot).collect();
+        let action: f64 = rng.random();
+        if action < 0.2 {
+            // Map-building: J and Jn from the derivation at the operating point.
+            let init =
+                fx.d.inits
+                    .iter()
+                    .find(|i| i.block == 0 && i.slot == k)
+                    .expect("init derivation");
+            let sight = op.first_sights[k as usize - 1];
+            let mut ivals = vals.clone();
+            for (name, v) in [("u", sight.u), ("v", sight.v), ("h_ground", sight.h_ground)] {
+                ivals.0.insert(name.into(), v);
+            }
+            let j = to_dmatrix(&ivals.eval_matrix(&fx.d, &init.j), fx.d.n);
+            for a in 0..slot.len() {
+                for &c in &slot {
+                    assert_eq!(
+                        j[(a, c)],
+                        0.0,
+                        "the referenced position does not depend on the slot's own error"
+                    );
+                }
+            }
+            let jn = to_dmatrix(
+                &ivals.eval_matrix(&fx.d, &init.j_noise),
+                init.j_noise[0].len(),
+            );
+            let dense = dense_slot_reset(&slot, &j, &(&jn * jn.transpose()), &state);
+            let func = fx.function(&FunctionKind::InitMapBuilding { block: 0, slot: k });
+            let ir = apply(func, &state, &run(func, pattern, &state, &ivals));
+            compare_states(&format!("step {step} {}", func.name), &state, &ir, &dense)
+                .unwrap_or_else(|e| panic!("{e}"));
+            state = dense;
+            counts.map_building += 1;
+        } else if action < 0.27 {
+            let sigma_map: f64 = rng.random_range(0.5..20.0);
+            let zero_rows = DMatrix::zeros(slot.len(), fx.d.n);
+            let added = DMatrix::<f64>::identity(slot.len(), slot.len()) * (sigma_map * sigma_map);
+            let dense = dense_slot_reset(&slot, &zero_rows, &added, &state);
+            let func = fx.function(&FunctionKind::InitMapBased { block: 0, slot: k });
+            let mut extra = VarValues::default();
+            extra.0.insert("sigma_map".into(), sigma_map);
+            let ir = apply(func, &state, &run(func, pattern, &state, &extra));
+            compare_states(&format!("step {step} {}", func.name), &state, &ir, &dense)
+                .unwrap_or_else(|e| panic!("{e}"));
+            state = dense;
+            counts.map_based += 1;
+        } else if action < 0.32 {
+            let zero_rows = DMatrix::zeros(slot.len(), fx.d.n);
+            let added = DMatrix::from_diagonal(&DVector::from_iterator(
+                slot.len(),
+                slot_block.unused_sigma.iter().map(|s| s * s),
+            ));
+            let dense = dense_slot_reset(&slot, &zero_rows, &added, &state);
+            let func = fx.function(&FunctionKind::Drop { block: 0, slot: k });
+            let ir = apply(
+                func,
+                &state,
+                &run(func, pattern, &state, &VarValues::default()),
+            );
+            compare_states(&format!("step {step} {}", func.name), &state, &ir, &dense)
+                .unwrap_or_else(|e| panic!("{e}"));
+            state = dense;
+            counts.drops += 1;
+        }
+
+        // Updates: a random selection of measurements, in random order.
+        let mut chosen: Vec<usize> = (0..model.measurements.len())
+            .filter(|_| rng.random_bool(0.4))
+            .collect();
+        if chosen.is_empty() {
+            chosen.push(rng.random_range(0..model.measurements.len()));
+        }
+        for mi in chosen {
+            let m = &model.measurements[mi];
+            let md = &fx.d.measurements[mi];
+            let sat = rng.random_range(0..op.satellites.len());
+            let mut mvals = vals.clone();
+            for (name, v) in measurement_inputs(model, mi, &op, sat) {
+                mvals.insert_value(&name, &v);
+            }
+            let h = to_dmatrix(&mvals.eval_matrix(&fx.d, &md.h), fx.d.n);
+            let predicted = mvals.eval(&fx.d, &md.predicted);
+            // A measurement near the prediction: z = h(nominal) + H x + noise of about the
+            // innovation's size.
+            let z: Vec<f64> = (0..m.h.len())
+                .map(|k| {
+                    let hk = h.row(k);
+                    let spread = ((&hk * &state.p * hk.transpose())[0] + md.r[k]).sqrt();
+                    predicted[k] + (hk * &state.x)[0] + spread * rng.random_range(-2.0..2.0)
+                })
+                .collect();
+            let (dense, outcome) = dense_update(&h, &predicted, &md.r, &z, &state);
+            let func = fx.function(&FunctionKind::Update { measurement: mi });
+            for (k, &zk) in z.iter().enumerate() {
+                mvals.0.insert(format!("z.{k}"), zk);
+            }
+            let outs = run(func, pattern, &state, &mvals);
+            let ir = apply(func, &state, &outs);
+            let label = format!("step {step} {}", func.name);
+            compare_states(&label, &state, &ir, &dense).unwrap_or_else(|e| panic!("{e}"));
+            for k in 0..m.h.len() {
+                let (inn, var) = (
+                    outs[&format!("innovation.{k}")],
+                    outs[&format!("variance.{k}")],
+                );
+                assert!(
+                    close(var, outcome.variance[k], 0.0),
+                    "{label}: variance.{k} ir {var:e} dense {:e}",
+                    outcome.variance[k]
+                );
+                assert!(
+                    close(inn, outcome.innovation[k], outcome.variance[k].sqrt()),
+                    "{label}: innovation.{k} ir {inn:e} dense {:e}",
+                    outcome.innovation[k]
+                );
+            }
+            assert!(
+                close(outs["nis"], outcome.nis, 1.0),
+                "{label}: nis ir {:e} dense {:e}",
+                outs["nis"],
+                outcome.nis
+            );
+            state = dense;
+            *counts.updates.entry(m.kind.clone()).or_default() += 1;
+        }
+    }
+    counts
+}
+
+#[test]
+fn ir_steps_equal_dense_ekf_tactical_second_order() {
+    let fx = fixture(None);
+    assert_eq!(
+        fx.model.filter.discretisation,
+        Discretisation::SecondOrder,
+        "tactical.ron ships second order"
+    );
+    let counts = run_random_steps(&fx, 200, 0x1e57_0200);
+    println!("second order: {counts:?}");
+    assert!(
+        counts.map_building > 10 && counts.map_based > 3 && counts.drops > 3,
+        "{counts:?}"
+    );
+    for kind in ["pseudorange", "pseudorange_rate", "landmark"] {
+        assert!(
+            counts.updates.get(kind).copied().unwrap_or(0) > 20,
+            "{kind}: {counts:?}"
+        );
+    }
+}
+
+#[test]
+fn ir_steps_equal_dense_ekf_first_order_and_van_loan() {
+    for (method, seed) in [
+        (Discretisation::FirstOrder, 0x1e57_0001),
+        (Discretisation::VanLoan, 0x1e57_0005),
+    ] {
+        let fx = fixture(Some(method));
+        let counts = run_random_steps(&fx, 40, seed);
+        println!("{method:?}: {counts:?}");
+    }
+}
+
+/// The five-term series of the Van Loan discretisation equals the block matrix exponential
+/// (computed by nalgebra's Pade-based `exp`) of [[-F, Q~], [0, F^T]] dt at 10 Hz-class steps:
+/// Phi = (lower-right block)^T, Qd = Phi (upper-right block).
+#[test]
+fn van_loan_series_matches_block_matrix_exponential() {
+    let fx = fixture(Some(Discretisation::VanLoan));
+    let n = fx.d.n;
+    let mut rng = ChaCha8Rng::seed_from_u64(0x7a11_0a11);
+    let mut worst = (0.0f64, 0.0f64);
+    for _ in 0..20 {
+        let op = random_operating_point(&mut rng, &fx.model);
+        let (f, qc) = dense_f_qc(&fx, &step_values(&fx, &op));
+        let dt = rng.random_range(0.01..0.2);
+        let (phi, qd) = dense_discretise(Discretisation::VanLoan, &f, &qc, dt);
+        let mut block = DMatrix::<f64>::zeros(2 * n, 2 * n);
+        block.view_mut((0, 0), (n, n)).copy_from(&(-&f * dt));
+        block.view_mut((0, n), (n, n)).copy_from(&(&qc * dt));
+        block
+            .view_mut((n, n), (n, n))
+            .copy_from(&(f.transpose() * dt));
+        let e = block.exp();
+        let phi_exact = e.view((n, n), (n, n)).transpose();
+        let qd_exact = &phi_exact * e.view((0, n), (n, n));
+        for i in 0..n {
+            for j in 0..n {
+                let phi_err =
+                    (phi[(i, j)] - phi_exact[(i, j)]).abs() / phi_exact[(i, j)].abs().max(1.0);
+                let q_scale = (qd_exact[(i, i)].abs() * qd_exact[(j, j)].abs())
+                    .sqrt()
+                    .max(1e-300);
+                let qd_err = (qd[(i, j)] - qd_exact[(i, j)]).abs() / q_scale;
+                worst = (worst.0.max(phi_err), worst.1.max(qd_err));
+            }
+        }
+    }
+    println!(
+        "Van Loan series vs expm: worst Phi error {:.2e}, worst Qd error {:.2e}",
+        worst.0, worst.1
+    );
+    assert!(worst.0 <= 1e-9 && worst.1 <= 1e-9, "{worst:?}");
+}
+
+/// The structural pattern of P is closed: over a long dense run (predict, updates, slot
+/// actions) every entry outside `structure.p` stays exactly zero, and the pattern contains the
+/// diagonal. (For tactical.ron the measurements couple every state, so the pattern is full and
+/// this is checked on the dense run as a sanity bound; the count of excluded entries is
+/// printed.)
+#[test]
+fn entries_outside_the_pattern_of_p_stay_zero() {
+    let fx = fixture(None);
+    let model = &fx.model;
+    let pattern = &fx.syn.structure.p;
+    let n = fx.d.n;
+    for i in 0..n {
+        assert!(pattern.get(i, i), "the diagonal is in the pattern");
+        for j in 0..n {
+            assert_eq!(
+                pattern.get(i, j),
+                pattern.get(j, i),
+                "the pattern is symmetric"
+            );
+        }
+    }
+    let outside: Vec<(usize, usize)> = (0..n)
+        .flat_map(|i| (0..n).map(move |j| (i, j)))
+        .filter(|&(i, j)| !pattern.get(i, j))
+        .collect();
+    println!(
+        "tactical: pattern of P has {} of {} entries; {} outside",
+        pattern.nnz(),
+        n * n,
+        outside.len()
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(0xc105_ed00);
+    let mut state = initial_state(model);
+    let slot_block = &model.slots[0];
+    for step in 0..300 {
+        let op = random_operating_point(&mut rng, model);
+        let vals = step_values(&fx, &op);
+        let (f, qc) = dense_f_qc(&fx, &vals);
+        state = dense_predict(
+            model.filter.discretisation,
+            &f,
+            &qc,
+            rng.random_range(0.01..0.2),
+            &state,
+        );
+        if rng.random_bool(0.2) {
+            let k = rng.random_range(1..=slot_block.count);
+            let init = fx.d.inits.iter().find(|i| i.slot == k).expect("init");
+            let sight = op.first_sights[k as usize - 1];
+            let mut ivals = vals.clone();
+            for (name, v) in [("u", sight.u), ("v", sight.v), ("h_ground", sight.h_ground)] {
+                ivals.0.insert(name.into(), v);
+            }
+            let j = to_dmatrix(&ivals.eval_matrix(&fx.d, &init.j), n);
+            let jn = to_dmatrix(
+                &ivals.eval_matrix(&fx.d, &init.j_noise),
+                init.j_noise[0].len(),
+            );
+            state = dense_slot_reset(&init.states, &j, &(&jn * jn.transpose()), &state);
+        }
+        let mi = rng.random_range(0..model.measurements.len());
+        let md = &fx.d.measurements[mi];
+        let mut mvals = vals.clone();
+        for (name, v) in measurement_inputs(model, mi, &op, step) {
+            mvals.insert_value(&name, &v);
+        }
+        let h = to_dmatrix(&mvals.eval_matrix(&fx.d, &md.h), n);
+        let predicted = mvals.eval(&fx.d, &md.predicted);
+        let z: Vec<f64> = predicted
+            .iter()
+            .map(|p| p + rng.random_range(-1e-3..1e-3))
+            .collect();
+        state = dense_update(&h, &predicted, &md.r, &z, &state).0;
+        for &(i, j) in &outside {
+            assert_eq!(
+                state.p[(i, j)],
+                0.0,
+                "step {step}: P{i}_{j} outside the pattern became nonzero"
+            );
+        }
+    }
+    // The run really filled the pattern: every in-pattern off-diagonal block was touched.
+    let filled = (0..n)
+        .flat_map(|i| (0..n).map(move |j| (i, j)))
+        .filter(|&(i, j)| pattern.get(i, j) && state.p[(i, j)] != 0.0)
+        .count();
+    println!(
+        "tactical: {filled} of {} in-pattern entries nonzero after the run",
+        pattern.nnz()
+    );
+    assert!(filled * 2 > pattern.nnz(), "the run exercised the pattern");
+}
