@@ -10,14 +10,12 @@ use crate::{generate_from_files, CodegenError, GenerateOptions, GeneratedCrate};
 /// Generates `filter.rs` from a model at build time.
 ///
 /// ```no_run
-/// // build.rs
-/// fn main() {
-///     nav_codegen::Builder::new()
-///         .model("models/tactical.ron")
-///         .target("cortex-m7")
-///         .generate()
-///         .unwrap_or_else(|e| panic!("{e}"));
-/// }
+/// // in build.rs's main:
+/// nav_codegen::Builder::new()
+///     .model("models/tactical.ron")
+///     .target("cortex-m7")
+///     .generate()
+///     .unwrap_or_else(|e| panic!("{e}"));
 /// ```
 ///
 /// and in the firmware:

@@ -22,6 +22,8 @@ use crate::CodegenError;
 /// Figures about the generated code, for the README and reports.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct CodeStats {
+    /// Error states.
+    pub states: usize,
     /// Stored covariance entries.
     pub cov_entries: usize,
     /// Per generated method: (name, arithmetic operations, fused multiply-adds).
@@ -117,6 +119,9 @@ struct Params {
     dt: bool,
     sigma_map: bool,
 }
+
+/// A slot dispatcher's doc, its per-slot methods `(slot, name)`, and its parameters.
+type Family = (String, Vec<(u32, String)>, Params);
 
 /// One generated method, planned.
 struct Method {
@@ -799,6 +804,7 @@ impl Gen<'_> {
 
         // Methods.
         let mut stats = CodeStats {
+            states: self.synthesis.n,
             cov_entries: self.layout.len(),
             functions: Vec::new(),
         };
@@ -1014,7 +1020,7 @@ impl Gen<'_> {
         let all_known = self.inputs.fields.iter().all(|(info, field)| {
             FIELDS
                 .iter()
-                .any(|(name, shape)| *name == field.to_string() && *shape == info.shape)
+                .any(|(name, shape)| field == name && *shape == info.shape)
         });
         if !all_known {
             return TokenStream::new();
@@ -1151,7 +1157,7 @@ impl Gen<'_> {
         let real = &self.real_ty;
         let mut out = TokenStream::new();
         // Families: (dispatcher name, doc, per-slot function names in slot order, params).
-        let mut families: BTreeMap<String, (String, Vec<(u32, String)>, Params)> = BTreeMap::new();
+        let mut families: BTreeMap<String, Family> = BTreeMap::new();
         for f in &self.synthesis.functions {
             let (family, doc, params, slot) = match f.kind {
                 FunctionKind::Update { measurement } => {
@@ -1302,7 +1308,7 @@ impl Gen<'_> {
         };
         let has = |name: String| self.synthesis.functions.iter().any(|f| f.name == name);
         let complete = (1..=block.count).all(|k| {
-            has(format!("update_{}", format!("{}_{k}", m.kind)))
+            has(format!("update_{}_{k}", m.kind))
                 && has(format!("init_{}_{k}_map_building", block.slot))
                 && has(format!("init_{}_{k}_map_based", block.slot))
                 && has(format!("drop_{}_{k}", block.slot))

@@ -162,6 +162,16 @@ pub fn ident(name: &str) -> Ident {
     Ident::new(name, Span::call_site())
 }
 
+/// An unsuffixed integer literal (`3`, not `3usize`).
+pub fn lit(value: usize) -> Literal {
+    Literal::usize_unsuffixed(value)
+}
+
+/// Doc text with the leading space `///` comments have.
+pub fn doc_text(text: &str) -> String {
+    format!(" {text}")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -235,14 +245,4 @@ mod tests {
             assert!(syn::parse_str::<syn::Ident>(name).is_ok(), "{name}");
         }
     }
-}
-
-/// An unsuffixed integer literal (`3`, not `3usize`).
-pub fn lit(value: usize) -> Literal {
-    Literal::usize_unsuffixed(value)
-}
-
-/// Doc text with the leading space `///` comments have.
-pub fn doc_text(text: &str) -> String {
-    format!(" {text}")
 }

@@ -38,12 +38,117 @@ fn options() -> GenerateOptions {
     }
 }
 
+/// Snapshots of the generated lib.rs for every shipped model and the three reference
+/// targets; review changes with `cargo insta review`.
 #[test]
-fn tactical_host_generates() {
-    let g = generate(synthesis("tactical"), &target("host"), &options()).unwrap();
-    let lib = g.file("src/lib.rs").unwrap();
-    std::fs::write("/tmp/codegen-tactical-host.rs", lib).unwrap();
-    assert!(lib.contains("#![no_std]"));
+fn snapshots_of_every_shipped_model_and_target() {
+    for model in ["tactical", "navigation", "mems"] {
+        for target_name in ["host", "cortex-m7", "cortex-m0"] {
+            let g = generate(synthesis(model), &target(target_name), &options()).unwrap();
+            let lib = g.file("src/lib.rs").unwrap();
+            assert!(lib.starts_with("//! # Error-state Kalman filter"));
+            for attr in [
+                "#![no_std]",
+                "#![forbid(unsafe_code)]",
+                "#![deny(missing_docs)]",
+            ] {
+                assert!(lib.contains(attr), "{model}/{target_name}: {attr}");
+            }
+            let real = if target_name == "host" { "f64" } else { "f32" };
+            assert!(lib.contains(&format!("pub type Real = {real};")));
+            // The module form has no inner attributes or inner docs.
+            let module = g.file("filter.rs").unwrap();
+            assert!(!module.contains("#!") && !module.contains("//!"));
+            insta::assert_snapshot!(format!("{model}-{target_name}"), lib);
+        }
+    }
+}
+
+#[test]
+fn fma_follows_the_target_and_the_option() {
+    let s = small_synthesis();
+    let m7 = generate(&s, &target("cortex-m7"), &options()).unwrap();
+    let m0 = generate(&s, &target("cortex-m0"), &options()).unwrap();
+    assert!(m7.file("src/lib.rs").unwrap().contains("libm::fmaf("));
+    assert!(!m0.file("src/lib.rs").unwrap().contains("libm::fmaf("));
+    let off = GenerateOptions {
+        fma: FmaMode::Off,
+        ..options()
+    };
+    let m7_off = generate(&s, &target("cortex-m7"), &off).unwrap();
+    assert!(!m7_off.file("src/lib.rs").unwrap().contains("fmaf("));
+    // Fusion only merges operations: fewer emitted, none lost.
+    let ops = |g: &GeneratedCrate| {
+        g.stats
+            .functions
+            .iter()
+            .map(|f| (f.1, f.2))
+            .collect::<Vec<_>>()
+    };
+    for ((fused_ops, fused), (plain_ops, none)) in ops(&m7).into_iter().zip(ops(&m7_off)) {
+        assert_eq!(none, 0);
+        assert_eq!(fused_ops + fused, plain_ops);
+    }
+}
+
+#[test]
+fn bad_programs_are_errors_not_panics() {
+    let good = small_synthesis();
+    let host = target("host");
+    let mut s = good.clone();
+    s.functions[0].program.inputs[0].name = "bogus.7".into();
+    let err = generate(&s, &host, &options()).unwrap_err();
+    assert!(
+        matches!(err, CodegenError::UnknownInput { .. }) || err.to_string().contains("bogus"),
+        "{err}"
+    );
+    let mut s = good.clone();
+    let update = s
+        .functions
+        .iter_mut()
+        .find(|f| matches!(f.kind, nav_synth::FunctionKind::Update { .. }))
+        .unwrap();
+    update.program.outputs.retain(|o| o.name != "nis");
+    let err = generate(&s, &host, &options()).unwrap_err();
+    assert!(matches!(err, CodegenError::MissingOutput { .. }), "{err}");
+    let mut s = good.clone();
+    s.functions[0].program.outputs[0].name = "gain.0".into();
+    assert!(matches!(
+        generate(&s, &host, &options()),
+        Err(CodegenError::UnknownOutput { .. })
+    ));
+    let mut s = good.clone();
+    s.functions
+        .retain(|f| f.kind != nav_synth::FunctionKind::Predict);
+    assert!(matches!(
+        generate(&s, &host, &options()),
+        Err(CodegenError::MissingFunction { .. })
+    ));
+    let mut s = good;
+    s.structure.p = nav_synth::structure::Pattern::identity(s.n);
+    let err = generate(&s, &host, &options()).unwrap_err();
+    assert!(matches!(err, CodegenError::OutsidePattern { .. }), "{err}");
+}
+
+#[test]
+fn bad_files_give_their_diagnostics() {
+    let model = workspace().join("models/tactical.ron");
+    let err = generate_from_files(&model, "cortex-m8", &options()).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        text.contains("unknown target `cortex-m8`") && text.contains("cortex-m7"),
+        "{text}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let broken = dir.path().join("broken.ron");
+    std::fs::write(
+        &broken,
+        "Model(name: \"x\", includes: [Include(file: \"nope.ron\")])",
+    )
+    .unwrap();
+    let err = generate_from_files(&broken, "host", &options()).unwrap_err();
+    assert!(matches!(err, CodegenError::Model(_)), "{err}");
+    assert!(err.to_string().contains("nope.ron"), "{err}");
 }
 
 /// A small model (tactical with one landmark slot) loaded from text, for the slow tests.
@@ -94,16 +199,4 @@ fn generated_crate_builds_and_is_clippy_clean() {
             "cargo {args:?} warned:\n{stderr}"
         );
     }
-}
-
-#[test]
-#[ignore = "writes /tmp/codegen-small for manual inspection"]
-fn write_small_for_inspection() {
-    generate_into(
-        &small_synthesis(),
-        &target("host"),
-        &GenerateOptions::default(),
-        "/tmp/codegen-small",
-    )
-    .unwrap();
 }

@@ -4,7 +4,8 @@
 //! WGS-84 geodesy, strapdown INS mechanisation, GNSS and camera measurement prediction,
 //! landmark management and integrity monitoring. Generated filter crates depend only on this
 //! crate (and `libm`).
-#![cfg_attr(not(feature = "std"), no_std)]
+// no_std unless the `std` feature is on; unit tests always have std (for printing figures).
+#![cfg_attr(not(any(feature = "std", test)), no_std)]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 

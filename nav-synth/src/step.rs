@@ -4,9 +4,11 @@
 //! Discretisation error (F continuous, dt the step, Q~ = G Q G^T):
 //! - first order: Phi = I + F dt, Qd = Q~ dt; local error O(dt^2) in both;
 //! - second order: Phi = I + F dt + F^2 dt^2 / 2, Qd = Q~ dt + (F Q~ + Q~ F^T) dt^2 / 2; O(dt^3);
-//! - Van Loan: the Taylor series of Van Loan's block exponential to fifth order in dt:
+//! - Van Loan: the Taylor series of Van Loan's block exponential to seventh order in dt:
 //!   Phi = sum F^k dt^k / k!, Qd = sum_k dt^(k+1)/(k+1)! M_k with M_0 = Q~,
-//!   M_k = F M_(k-1) + M_(k-1) F^T; O(dt^6), exact for the step sizes of a 10 Hz filter.
+//!   M_k = F M_(k-1) + M_(k-1) F^T; local error O(dt^8): at 10 Hz it agrees with the exact
+//!   matrix exponential and quadrature of the Qd integral to about 1e-15 relative
+//!   (tests/ir_vs_dense.rs measures it).
 
 use std::collections::BTreeMap;
 
@@ -109,7 +111,7 @@ pub fn discretise(d: &mut Derivation, method: Discretisation) -> (Mat, Mat) {
     let order = match method {
         Discretisation::FirstOrder => 1,
         Discretisation::SecondOrder => 2,
-        Discretisation::VanLoan => 5,
+        Discretisation::VanLoan => 7,
     };
     let mut phi = id.clone();
     let mut term = id; // F^k dt^k / k!

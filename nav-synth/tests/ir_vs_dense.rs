@@ -14,7 +14,9 @@
 //! scale = sqrt(P_ii P_jj) of the prior or of the result, whichever is larger (an update that
 //! shrinks a 1e10 m^2 clock variance to 9 m^2 loses the digits of the prior in ANY
 //! implementation, so the prior's size is the rounding scale); for a state, sqrt(P_ii); for an
-//! innovation, the square root of its variance. Each function is compared from the same prior:
+//! innovation, the square root of its variance, plus a rounding floor of 8 eps (|z| + |h|)
+//! (an innovation is a difference of two 2e7 m numbers for a pseudorange; the NIS gets the
+//! propagated floor 2 |y| floor / s). Each function is compared from the same prior:
 //! after every comparison the IR side continues from the dense result, so each check is of one
 //! step and differences cannot accumulate.
 
@@ -186,14 +188,14 @@ fn dense_discretise(
             (phi, qd)
         }
         Discretisation::VanLoan => {
-            // Phi = sum_{k<=5} (F dt)^k / k!; Qd = sum_{k<5} dt^(k+1)/(k+1)! M_k,
+            // Phi = sum_{k<=7} (F dt)^k / k!; Qd = sum_{k<7} dt^(k+1)/(k+1)! M_k,
             // M_0 = Q~, M_k = F M_(k-1) + M_(k-1) F^T (nav-synth/src/step.rs).
             let mut phi = id.clone();
             let mut term = id;
             let mut qd = DMatrix::zeros(n, n);
             let mut m = qc.clone();
             let mut coef = 1.0;
-            for k in 0..5 {
+            for k in 0..7 {
                 coef *= dt / (k + 1) as f64;
                 qd += &m * coef;
                 m = f * &m + &m * f.transpose();
@@ -297,15 +299,35 @@ fn dense_slot_reset(
 // ---- comparison -----------------------------------------------------------------------------
 
 fn close(a: f64, b: f64, scale: f64) -> bool {
-    (a - b).abs() <= TOLERANCE * a.abs().max(b.abs()).max(scale)
+    close_with_floor(a, b, scale, 0.0)
 }
 
-/// Compares the IR result with the dense one; `prior` gives the rounding scale.
-fn compare_states(label: &str, prior: &State, ir: &State, dense: &State) -> Result<(), String> {
+/// Like [`close`], plus an absolute rounding floor.
+fn close_with_floor(a: f64, b: f64, scale: f64, floor: f64) -> bool {
+    (a - b).abs() <= TOLERANCE * a.abs().max(b.abs()).max(scale) + floor
+}
+
+/// Rounding floor of an innovation z - h(nominal) - H x: a difference of numbers of size |z|
+/// (2e7 m for a pseudorange), so any two correct implementations differ by a few eps |z|.
+fn innovation_floor(z: f64, predicted: f64) -> f64 {
+    8.0 * f64::EPSILON * (z.abs() + predicted.abs())
+}
+
+/// Compares the IR result with the dense one; `prior` gives the rounding scale. Returns the
+/// worst |ir - dense| / (tolerance bound / TOLERANCE), i.e. the achieved relative error.
+fn compare_states(label: &str, prior: &State, ir: &State, dense: &State) -> Result<f64, String> {
+    let mut worst = 0.0f64;
+    let mut track = |a: f64, b: f64, scale: f64| {
+        let bound = a.abs().max(b.abs()).max(scale);
+        if bound > 0.0 {
+            worst = worst.max((a - b).abs() / bound);
+        }
+    };
     let n = prior.x.len();
     let sd = |s: &State, i: usize| s.p[(i, i)].abs().sqrt();
     for i in 0..n {
         let scale = sd(prior, i).max(sd(dense, i));
+        track(ir.x[i], dense.x[i], scale);
         if !close(ir.x[i], dense.x[i], scale) {
             return Err(format!(
                 "{label}: x{i} ir {:e} dense {:e}",
@@ -314,6 +336,7 @@ fn compare_states(label: &str, prior: &State, ir: &State, dense: &State) -> Resu
         }
         for j in 0..n {
             let scale = (sd(prior, i) * sd(prior, j)).max(sd(dense, i) * sd(dense, j));
+            track(ir.p[(i, j)], dense.p[(i, j)], scale);
             if !close(ir.p[(i, j)], dense.p[(i, j)], scale) {
                 return Err(format!(
                     "{label}: P{i}_{j} ir {:e} dense {:e} (scale {scale:e})",
@@ -323,7 +346,7 @@ fn compare_states(label: &str, prior: &State, ir: &State, dense: &State) -> Resu
             }
         }
     }
-    Ok(())
+    Ok(worst)
 }
 
 /// Per-step inputs by name: the model inputs of the operating point.
@@ -339,6 +362,8 @@ struct Counts {
     map_building: usize,
     map_based: usize,
     drops: usize,
+    /// Worst achieved relative error of x and P over all compared functions.
+    worst_relative: f64,
 }
 
 /// Runs `steps` random steps (predict, random slot actions, random updates), comparing every
@@ -363,8 +388,9 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
         let mut extra = vals.clone();
         extra.0.insert("dt".into(), dt);
         let ir = apply(func, &state, &run(func, pattern, &state, &extra));
-        compare_states(&format!("step {step} predict"), &state, &ir, &dense)
+        let e = compare_states(&format!("step {step} predict"), &state, &ir, &dense)
             .unwrap_or_else(|e| panic!("{e}"));
+        counts.worst_relative = counts.worst_relative.max(e);
         // Entries predict cannot change are copied bit for bit by the dense product too.
         let unchanged = &fx.syn.structure.p_predict_changes;
         for i in 0..fx.d.n {
@@ -415,8 +441,9 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
             let dense = dense_slot_reset(&slot, &j, &(&jn * jn.transpose()), &state);
             let func = fx.function(&FunctionKind::InitMapBuilding { block: 0, slot: k });
             let ir = apply(func, &state, &run(func, pattern, &state, &ivals));
-            compare_states(&format!("step {step} {}", func.name), &state, &ir, &dense)
+            let e = compare_states(&format!("step {step} {}", func.name), &state, &ir, &dense)
                 .unwrap_or_else(|e| panic!("{e}"));
+            counts.worst_relative = counts.worst_relative.max(e);
             state = dense;
             counts.map_building += 1;
         } else if action < 0.27 {
@@ -428,8 +455,9 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
             let mut extra = VarValues::default();
             extra.0.insert("sigma_map".into(), sigma_map);
             let ir = apply(func, &state, &run(func, pattern, &state, &extra));
-            compare_states(&format!("step {step} {}", func.name), &state, &ir, &dense)
+            let e = compare_states(&format!("step {step} {}", func.name), &state, &ir, &dense)
                 .unwrap_or_else(|e| panic!("{e}"));
+            counts.worst_relative = counts.worst_relative.max(e);
             state = dense;
             counts.map_based += 1;
         } else if action < 0.32 {
@@ -445,8 +473,9 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
                 &state,
                 &run(func, pattern, &state, &VarValues::default()),
             );
-            compare_states(&format!("step {step} {}", func.name), &state, &ir, &dense)
+            let e = compare_states(&format!("step {step} {}", func.name), &state, &ir, &dense)
                 .unwrap_or_else(|e| panic!("{e}"));
+            counts.worst_relative = counts.worst_relative.max(e);
             state = dense;
             counts.drops += 1;
         }
@@ -473,7 +502,7 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
             let z: Vec<f64> = (0..m.h.len())
                 .map(|k| {
                     let hk = h.row(k);
-                    let spread = ((&hk * &state.p * hk.transpose())[0] + md.r[k]).sqrt();
+                    let spread = ((hk * &state.p * hk.transpose())[0] + md.r[k]).sqrt();
                     predicted[k] + (hk * &state.x)[0] + spread * rng.random_range(-2.0..2.0)
                 })
                 .collect();
@@ -485,7 +514,8 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
             let outs = run(func, pattern, &state, &mvals);
             let ir = apply(func, &state, &outs);
             let label = format!("step {step} {}", func.name);
-            compare_states(&label, &state, &ir, &dense).unwrap_or_else(|e| panic!("{e}"));
+            let e = compare_states(&label, &state, &ir, &dense).unwrap_or_else(|e| panic!("{e}"));
+            counts.worst_relative = counts.worst_relative.max(e);
             for k in 0..m.h.len() {
                 let (inn, var) = (
                     outs[&format!("innovation.{k}")],
@@ -497,13 +527,25 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
                     outcome.variance[k]
                 );
                 assert!(
-                    close(inn, outcome.innovation[k], outcome.variance[k].sqrt()),
+                    close_with_floor(
+                        inn,
+                        outcome.innovation[k],
+                        outcome.variance[k].sqrt(),
+                        innovation_floor(z[k], predicted[k])
+                    ),
                     "{label}: innovation.{k} ir {inn:e} dense {:e}",
                     outcome.innovation[k]
                 );
             }
+            // NIS = sum y^2 / s inherits the innovations' rounding: d(NIS) = sum 2 |y| dy / s.
+            let nis_floor: f64 = (0..m.h.len())
+                .map(|k| {
+                    2.0 * outcome.innovation[k].abs() * innovation_floor(z[k], predicted[k])
+                        / outcome.variance[k]
+                })
+                .sum();
             assert!(
-                close(outs["nis"], outcome.nis, 1.0),
+                close_with_floor(outs["nis"], outcome.nis, 1.0, nis_floor),
                 "{label}: nis ir {:e} dense {:e}",
                 outs["nis"],
                 outcome.nis
@@ -525,6 +567,7 @@ fn ir_steps_equal_dense_ekf_tactical_second_order() {
     );
     let counts = run_random_steps(&fx, 200, 0x1e57_0200);
     println!("second order: {counts:?}");
+    assert!(counts.worst_relative <= TOLERANCE, "{counts:?}");
     assert!(
         counts.map_building > 10 && counts.map_based > 3 && counts.drops > 3,
         "{counts:?}"
@@ -549,13 +592,51 @@ fn ir_steps_equal_dense_ekf_first_order_and_van_loan() {
     }
 }
 
-/// The five-term series of the Van Loan discretisation equals the block matrix exponential
-/// (computed by nalgebra's Pade-based `exp`) of [[-F, Q~], [0, F^T]] dt at 10 Hz-class steps:
-/// Phi = (lower-right block)^T, Qd = Phi (upper-right block).
+/// Gauss-Legendre nodes and weights on [-1, 1] (Newton on the Legendre recurrence).
+fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
+    (0..n)
+        .map(|i| {
+            let mut x = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+            let mut dp = 1.0;
+            for _ in 0..100 {
+                // P_n(x) and P_n'(x) by the three-term recurrence.
+                let (mut p0, mut p1) = (1.0, x);
+                for k in 2..=n {
+                    let p2 = ((2 * k - 1) as f64 * x * p1 - (k - 1) as f64 * p0) / k as f64;
+                    p0 = p1;
+                    p1 = p2;
+                }
+                dp = n as f64 * (x * p1 - p0) / (x * x - 1.0);
+                let step = p1 / dp;
+                x -= step;
+                if step.abs() < 1e-16 {
+                    break;
+                }
+            }
+            (x, 2.0 / ((1.0 - x * x) * dp * dp))
+        })
+        .collect()
+}
+
+/// The seven-term series of the Van Loan discretisation equals the exact discretisation at
+/// 10 Hz-class steps: Phi = exp(F dt) by nalgebra's Pade-based `exp`, and
+/// Qd = integral_0^dt exp(F s) Q~ exp(F s)^T ds by 12-point Gauss-Legendre quadrature (the
+/// integrand is entire and the quadrature exact to degree 23, so its error is far below the
+/// series'). Reported per entry relative to sqrt(Qd_ii Qd_jj).
+///
+/// Measured with the earlier five-term series: Qd's truncation error reached 1.5e-8 of
+/// sqrt(Qd_ii Qd_jj) (horizontal position variances at dt = 0.17 s); six terms gave 5e-10 and
+/// seven 2e-15, so nav-synth uses seven. The bound asserted is 1e-12 at dt < 0.2 s.
 #[test]
-fn van_loan_series_matches_block_matrix_exponential() {
+fn van_loan_series_matches_exact_discretisation() {
     let fx = fixture(Some(Discretisation::VanLoan));
     let n = fx.d.n;
+    let nodes = gauss_legendre(12);
+    let weight_sum: f64 = nodes.iter().map(|w| w.1).sum();
+    assert!(
+        (weight_sum - 2.0).abs() < 1e-14,
+        "Gauss-Legendre weights sum to 2"
+    );
     let mut rng = ChaCha8Rng::seed_from_u64(0x7a11_0a11);
     let mut worst = (0.0f64, 0.0f64);
     for _ in 0..20 {
@@ -563,15 +644,13 @@ fn van_loan_series_matches_block_matrix_exponential() {
         let (f, qc) = dense_f_qc(&fx, &step_values(&fx, &op));
         let dt = rng.random_range(0.01..0.2);
         let (phi, qd) = dense_discretise(Discretisation::VanLoan, &f, &qc, dt);
-        let mut block = DMatrix::<f64>::zeros(2 * n, 2 * n);
-        block.view_mut((0, 0), (n, n)).copy_from(&(-&f * dt));
-        block.view_mut((0, n), (n, n)).copy_from(&(&qc * dt));
-        block
-            .view_mut((n, n), (n, n))
-            .copy_from(&(f.transpose() * dt));
-        let e = block.exp();
-        let phi_exact = e.view((n, n), (n, n)).transpose();
-        let qd_exact = &phi_exact * e.view((0, n), (n, n));
+        let phi_exact = (&f * dt).exp();
+        let mut qd_exact = DMatrix::<f64>::zeros(n, n);
+        for &(x, w) in &nodes {
+            let s = 0.5 * dt * (x + 1.0);
+            let e = (&f * s).exp();
+            qd_exact += &e * &qc * e.transpose() * (0.5 * dt * w);
+        }
         for i in 0..n {
             for j in 0..n {
                 let phi_err =
@@ -585,10 +664,10 @@ fn van_loan_series_matches_block_matrix_exponential() {
         }
     }
     println!(
-        "Van Loan series vs expm: worst Phi error {:.2e}, worst Qd error {:.2e}",
+        "Van Loan series vs exact: worst Phi error {:.2e}, worst Qd error {:.2e}",
         worst.0, worst.1
     );
-    assert!(worst.0 <= 1e-9 && worst.1 <= 1e-9, "{worst:?}");
+    assert!(worst.0 <= 1e-12 && worst.1 <= 1e-12, "{worst:?}");
 }
 
 /// The structural pattern of P is closed: over a long dense run (predict, updates, slot
@@ -682,4 +761,32 @@ fn entries_outside_the_pattern_of_p_stay_zero() {
         pattern.nnz()
     );
     assert!(filled * 2 > pattern.nnz(), "the run exercised the pattern");
+}
+
+/// Negative control: the state comparison rejects a covariance entry or a state off by 2e-9
+/// of its scale, accepts one off by 0.5e-9, and accepts an identical state.
+#[test]
+fn state_comparison_rejects_small_differences() {
+    let n = 4;
+    let p = DMatrix::from_fn(n, n, |i, j| if i == j { 4.0 + i as f64 } else { 0.3 });
+    let s = State {
+        x: DVector::from_element(n, 0.5),
+        p,
+    };
+    assert_eq!(compare_states("same", &s, &s, &s), Ok(0.0));
+    let scale = (s.p[(1, 1)] * s.p[(2, 2)]).sqrt();
+    let shifted = |delta: f64| {
+        let mut off = s.clone();
+        off.p[(1, 2)] += delta * scale;
+        off.p[(2, 1)] = off.p[(1, 2)];
+        off
+    };
+    assert!(compare_states("P", &s, &shifted(2e-9), &s).is_err());
+    assert!(compare_states("P", &s, &shifted(0.5e-9), &s).is_ok());
+    let mut off = s.clone();
+    off.p[(0, 0)] *= 1.0 + 2e-9;
+    assert!(compare_states("P diagonal", &s, &off, &s).is_err());
+    let mut off = s.clone();
+    off.x[3] += 2e-9 * s.p[(3, 3)].sqrt();
+    assert!(compare_states("x", &s, &off, &s).is_err());
 }

@@ -97,7 +97,7 @@ impl Tally {
                 }
                 let row_metric = err / scale;
                 self.worst_row_metric = self.worst_row_metric.max(row_metric);
-                if !(row_metric <= TOLERANCE) {
+                if row_metric.is_nan() || row_metric > TOLERANCE {
                     self.failures.push(format!(
                         "{label}[{i}][{j}]: derived {d:e}, finite difference {f:e}, error {err:e} > {TOLERANCE:e} * {scale:e}"
                     ));
@@ -106,7 +106,7 @@ impl Tally {
                 if bound > 0.0 {
                     self.worst_entrywise = self.worst_entrywise.max(err / bound);
                 }
-                if !(err <= bound) {
+                if err.is_nan() || err > bound {
                     self.failures.push(format!(
                         "{label}[{i}][{j}] entrywise: derived {d:e}, finite difference {f:e}, error {err:e} > {bound:e}"
                     ));
@@ -350,7 +350,7 @@ fn mems_jacobians_equal_finite_differences() {
 /// where the finite difference is clearly nonzero, and accepts an exact match.
 #[test]
 fn comparison_rejects_wrong_jacobians() {
-    let fd = vec![vec![2.0, 0.0, -3.0e-4], vec![1.0e-7, 5.0, 0.0]];
+    let fd = vec![vec![2.0, 0.0, -3.0e-5], vec![1.0e-7, 5.0, 0.0]];
     let floor = vec![vec![1e-12; 3]; 2];
     let zero = vec![vec![false, true, false], vec![false, false, true]];
     let mut exact = Tally::default();

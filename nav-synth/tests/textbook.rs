@@ -3,6 +3,8 @@
 //! equation) equals the source's four-term error model, as do the GNSS rows; entry by entry,
 //! at random operating points.
 
+#![allow(clippy::needless_range_loop)]
+
 mod oracles;
 
 use std::f64::consts::PI;

@@ -7,6 +7,7 @@
 //! ```text
 //! navsynth check --model models/tactical.ron
 //! navsynth targets
+//! navsynth generate --model models/tactical.ron --target cortex-m7
 //! ```
 #![forbid(unsafe_code)]
 
@@ -44,6 +45,18 @@ pub enum Command {
     },
     /// List the target profiles.
     Targets,
+    /// Synthesise a model and write its filter crate for a target.
+    Generate {
+        /// Model file (e.g. models/tactical.ron).
+        #[arg(long)]
+        model: PathBuf,
+        /// Target profile name (see `navsynth targets`) or path to a target .ron file.
+        #[arg(long)]
+        target: String,
+        /// Output directory (default: out/<model>-<target>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 /// Output streams and terminal capabilities for one run.
@@ -70,6 +83,74 @@ pub fn run(args: impl IntoIterator<Item = impl Into<OsString> + Clone>, io: &mut
         Command::Targets => {
             let _ = write!(io.out, "{}", targets_table());
             0
+        }
+        Command::Generate { model, target, out } => generate(&model, &target, out, io),
+    }
+}
+
+fn generate(model: &Path, target: &str, out: Option<PathBuf>, io: &mut Io<'_>) -> i32 {
+    let out = out.unwrap_or_else(|| {
+        let stem = |p: &Path, fallback: &str| {
+            p.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| fallback.to_owned())
+        };
+        PathBuf::from("out").join(format!(
+            "{}-{}",
+            stem(model, "model"),
+            stem(Path::new(target), target)
+        ))
+    });
+    let mut options = nav_codegen::GenerateOptions {
+        command: Some(format!(
+            "navsynth generate --model {} --target {target}",
+            model.display()
+        )),
+        ..nav_codegen::GenerateOptions::default()
+    };
+    // The nav-runtime path dependency is written relative to the out dir.
+    if let nav_codegen::RuntimeDependency::Path(runtime) = &options.runtime {
+        if let Some(rel) = nav_codegen::relative_path(&out, runtime) {
+            options.runtime = nav_codegen::RuntimeDependency::Path(rel);
+        }
+    }
+    // Generate first (model, target and synthesis errors), then write atomically.
+    let generated = match nav_codegen::generate_from_files(model, target, &options) {
+        Ok((_, _, generated)) => generated,
+        Err(nav_codegen::CodegenError::Model(diags)) => {
+            let _ = write!(io.err, "{}", diags.render(io.color));
+            let _ = writeln!(
+                io.err,
+                "{} problem(s) found in {}",
+                diags.len(),
+                model.display()
+            );
+            return 1;
+        }
+        Err(nav_codegen::CodegenError::Target(diags)) => {
+            let _ = write!(io.err, "{}", diags.render(io.color));
+            return 1;
+        }
+        Err(e) => {
+            let _ = writeln!(io.err, "error: {e}");
+            return 1;
+        }
+    };
+    match nav_codegen::write_crate(&generated, &out) {
+        Ok(()) => {
+            let _ = writeln!(
+                io.out,
+                "wrote crate `{}` to {} ({} states, {} covariance entries stored)",
+                generated.name,
+                out.display(),
+                generated.stats.states,
+                generated.stats.cov_entries
+            );
+            0
+        }
+        Err(e) => {
+            let _ = writeln!(io.err, "error: {e}");
+            1
         }
     }
 }

@@ -68,8 +68,13 @@ use crate::geodesy::{
 use crate::math::{Mat3, Real, Vec3};
 use crate::quat::{euler_from_dcm, Quat};
 
+pub mod align;
 #[cfg(test)]
 mod truth;
+
+pub use align::{
+    Alignment, AlignmentConfig, AlignmentSensorErrors, AlignmentSite, StaticAlignment,
+};
 
 /// Longest accepted IMU interval (s). The two-sample coning/sculling algorithms assume small
 /// increments at a steady IMU rate; 0.1 s (10 Hz) is a generous lower bound on IMU rates.

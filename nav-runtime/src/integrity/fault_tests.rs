@@ -278,12 +278,10 @@ fn run_vision(monitor: bool) -> VisionRun {
     let mut screen = MotionMonitor::<10, 20>::new();
     let config = IntegrityConfig {
         landmark_min_track: 10,
+        landmark_window: 20,
+        landmark_ground_sigma_m: 300.0 / 800.0 * 1.2,
+        landmark_false_alarm: 1e-4,
         ..IntegrityConfig::default()
-    };
-    let motion = MotionConfig {
-        window: 20,
-        ground_sigma_m: 300.0 / 800.0 * 1.2,
-        false_alarm: 1e-4,
     };
     let mut rng = SplitMix64::new(99);
     // Ground points, ENU relative to the point below the drone (up = -300 m).
@@ -374,9 +372,7 @@ fn run_vision(monitor: bool) -> VisionRun {
             sightings[count] = Some((id, s, z));
             count += 1;
         }
-        let report = screen
-            .screen(t, &mut candidates[..count], &config, &motion)
-            .unwrap();
+        let report = screen.screen(t, &mut candidates[..count], &config).unwrap();
         let mut used = 0;
         for (c, s) in candidates[..count].iter().zip(&sightings[..count]) {
             let (id, sighting, z) = s.unwrap();

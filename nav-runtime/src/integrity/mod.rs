@@ -17,7 +17,7 @@ mod fault_tests;
 pub use chi_square::{
     chi_square_upper_quantile, chi_square_upper_tail, normal_upper_quantile, regularized_gamma_q,
 };
-pub use motion::{LandmarkCandidate, MotionConfig, MotionMonitor, ScreenReport};
+pub use motion::{LandmarkCandidate, MotionMonitor, ScreenReport};
 pub use raim::{detect_and_exclude, FdeResult, PseudorangeResidual, MAX_SATELLITES};
 
 use crate::filter::{ErrorStateFilter, Outcome};
@@ -56,8 +56,10 @@ impl core::fmt::Display for IntegrityError {
 
 impl core::error::Error for IntegrityError {}
 
-/// The model's integrity settings (mirrors `nav_model::IntegritySettings`, whose defaults
-/// [`Default`] reproduces).
+/// The model's integrity settings: every threshold the monitors use. It mirrors
+/// `nav_model::IntegritySettings` field for field, and [`Default`] (= [`Self::DEFAULT`])
+/// reproduces that type's defaults, so a generated filter crate can emit its model's settings as
+/// a `const` of this type.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct IntegrityConfig {
     /// Probability of false alarm of the per-epoch GNSS residual test.
@@ -66,39 +68,80 @@ pub struct IntegrityConfig {
     pub gnss_min_satellites: u32,
     /// Probability of missed detection behind the horizontal protection level.
     pub missed_detection: f64,
+    /// Horizontal alert limit, m: a protection level above it raises
+    /// [`StatusFlags::HPL_EXCEEDED`].
+    pub horizontal_alert_limit_m: f64,
+    /// Share of an epoch's measurements the per-measurement gate may reject before
+    /// [`StatusFlags::GATE_REJECTIONS_HIGH`] is raised.
+    pub gate_reject_share_alarm: f64,
     /// Frames a landmark track must be seen (and consistent) over before it is used.
     pub landmark_min_track: u32,
     /// Largest share of an epoch's landmark measurements that may be rejected on track
     /// consistency grounds alone; beyond it the most consistent flagged ones are kept.
     pub landmark_max_reject_share: f64,
+    /// Fewest landmark measurements per epoch the filter needs; fewer raises
+    /// [`StatusFlags::VISION_DEGRADED`].
+    pub landmark_min_used: u32,
+    /// Frames of track history the moving-object test uses (at least 3; a monitor keeps at
+    /// most its `W`).
+    pub landmark_window: u32,
+    /// Standard deviation of one apparent ground position of a landmark, per horizontal axis,
+    /// m (image noise times range over focal length, plus the INS's frame-to-frame noise).
+    pub landmark_ground_sigma_m: f64,
+    /// False-alarm probability of each of the two moving-object tests per track and frame.
+    pub landmark_false_alarm: f64,
+}
+
+impl IntegrityConfig {
+    /// The defaults of `nav_model::IntegritySettings`, usable in `const` context.
+    pub const DEFAULT: Self = Self {
+        gnss_false_alarm: 1e-5,
+        gnss_min_satellites: 5,
+        missed_detection: 1e-7,
+        horizontal_alert_limit_m: 40.0,
+        gate_reject_share_alarm: 0.5,
+        landmark_min_track: 3,
+        landmark_max_reject_share: 0.5,
+        landmark_min_used: 3,
+        landmark_window: 10,
+        landmark_ground_sigma_m: 0.5,
+        landmark_false_alarm: 1e-3,
+    };
 }
 
 impl Default for IntegrityConfig {
     fn default() -> Self {
-        Self {
-            gnss_false_alarm: 1e-5,
-            gnss_min_satellites: 5,
-            missed_detection: 1e-7,
-            landmark_min_track: 3,
-            landmark_max_reject_share: 0.5,
-        }
+        Self::DEFAULT
     }
 }
 
 impl IntegrityConfig {
-    /// Check every setting: probabilities in `(0, 0.5)`, a reject share in `[0, 1]`, at least
-    /// 5 satellites (a residual test needs one redundant satellite), a track length >= 1.
+    /// Check every setting: probabilities in `(0, 0.5)`, shares in `[0, 1]`, at least 5
+    /// satellites (a residual test needs one redundant satellite), a track length >= 1, a
+    /// window of at least 3 frames (a velocity fit needs three), a positive alert limit and
+    /// ground sigma.
     pub fn validate(&self) -> Result<(), IntegrityError> {
-        let probabilities = [self.gnss_false_alarm, self.missed_detection];
-        if !(probabilities.iter().all(|p| p.is_finite())
-            && self.landmark_max_reject_share.is_finite())
+        let probabilities = [
+            self.gnss_false_alarm,
+            self.missed_detection,
+            self.landmark_false_alarm,
+        ];
+        let shares = [self.landmark_max_reject_share, self.gate_reject_share_alarm];
+        let positive = [self.horizontal_alert_limit_m, self.landmark_ground_sigma_m];
+        if !probabilities
+            .iter()
+            .chain(&shares)
+            .chain(&positive)
+            .all(|p| p.is_finite())
         {
             return Err(IntegrityError::NonFinite);
         }
         let ok = probabilities.iter().all(|p| *p > 0.0 && *p < 0.5)
-            && (0.0..=1.0).contains(&self.landmark_max_reject_share)
+            && shares.iter().all(|s| (0.0..=1.0).contains(s))
+            && positive.iter().all(|v| *v > 0.0)
             && self.gnss_min_satellites >= 5
-            && self.landmark_min_track >= 1;
+            && self.landmark_min_track >= 1
+            && self.landmark_window >= 3;
         if ok {
             Ok(())
         } else {
@@ -137,7 +180,8 @@ impl StatusFlags {
     pub const HPL_EXCEEDED: u32 = 1 << 6;
     /// The filter reported a non-finite or non-positive result (diverged): do not trust it.
     pub const FILTER_DIVERGED: u32 = 1 << 7;
-    /// The per-measurement gate rejected more than half of this epoch's measurements.
+    /// The per-measurement gate rejected more than `gate_reject_share_alarm` of this epoch's
+    /// measurements.
     pub const GATE_REJECTIONS_HIGH: u32 = 1 << 8;
 
     /// No flag set.
@@ -262,18 +306,16 @@ pub struct EpochSummary {
     pub satellites: usize,
     /// Pseudoranges the filter accepted.
     pub gnss_used: usize,
-    /// Landmark measurements the filter accepted.
+    /// Landmark measurements the filter accepted (compared with `landmark_min_used`; an
+    /// epoch without camera frames should report `vision: None` and is not judged).
     pub landmarks_used: usize,
-    /// Fewest landmark measurements per epoch the application considers enough.
-    pub landmarks_needed: usize,
     /// The landmark screening report, if landmarks were screened.
     pub vision: Option<ScreenReport>,
     /// Gate statistics of the epoch's updates.
     pub gate: GateCounters,
-    /// The horizontal protection level, m (`None` if not computed).
+    /// The horizontal protection level, m (`None` if not computed), compared with
+    /// `horizontal_alert_limit_m`.
     pub hpl: Option<f64>,
-    /// The horizontal alert limit, m.
-    pub hal: f64,
     /// A filter call returned `Diverged` or `NotPositive` this epoch.
     pub filter_failed: bool,
 }
@@ -295,10 +337,10 @@ pub fn epoch_status(summary: &EpochSummary, config: &IntegrityConfig) -> StatusF
     if summary.satellites > 0 && summary.gnss_used < config.gnss_min_satellites as usize {
         flags.insert(StatusFlags::GNSS_DEGRADED);
     }
-    if summary.landmarks_used < summary.landmarks_needed {
-        flags.insert(StatusFlags::VISION_DEGRADED);
-    }
     if let Some(v) = summary.vision {
+        if summary.landmarks_used < config.landmark_min_used as usize {
+            flags.insert(StatusFlags::VISION_DEGRADED);
+        }
         if v.rejected > 0 {
             flags.insert(StatusFlags::LANDMARK_MOVING_REJECTED);
         }
@@ -306,11 +348,13 @@ pub fn epoch_status(summary: &EpochSummary, config: &IntegrityConfig) -> StatusF
             flags.insert(StatusFlags::VISION_DEGRADED);
         }
     }
-    if summary.gate.reject_share() > 0.5 {
+    if summary.gate.reject_share() > config.gate_reject_share_alarm {
         flags.insert(StatusFlags::GATE_REJECTIONS_HIGH);
     }
     match summary.hpl {
-        Some(hpl) if !(hpl <= summary.hal) => flags.insert(StatusFlags::HPL_EXCEEDED),
+        Some(hpl) if !(hpl <= config.horizontal_alert_limit_m) => {
+            flags.insert(StatusFlags::HPL_EXCEEDED)
+        }
         _ => {}
     }
     if summary.filter_failed {
@@ -369,6 +413,26 @@ mod tests {
                 landmark_min_track: 0,
                 ..d
             },
+            IntegrityConfig {
+                landmark_window: 2,
+                ..d
+            },
+            IntegrityConfig {
+                landmark_ground_sigma_m: 0.0,
+                ..d
+            },
+            IntegrityConfig {
+                landmark_false_alarm: 0.6,
+                ..d
+            },
+            IntegrityConfig {
+                horizontal_alert_limit_m: -1.0,
+                ..d
+            },
+            IntegrityConfig {
+                gate_reject_share_alarm: 1.5,
+                ..d
+            },
         ];
         for c in bad {
             assert_eq!(c.validate(), Err(IntegrityError::OutOfRange), "{c:?}");
@@ -404,10 +468,9 @@ mod tests {
             satellites: 8,
             gnss_used: 4,
             landmarks_used: 1,
-            landmarks_needed: 3,
+            vision: Some(ScreenReport::default()),
             gate: g,
             hpl: Some(60.0),
-            hal: 40.0,
             ..Default::default()
         };
         let f = epoch_status(&summary, &IntegrityConfig::default());
@@ -420,7 +483,6 @@ mod tests {
             satellites: 8,
             gnss_used: 8,
             hpl: Some(10.0),
-            hal: 40.0,
             ..Default::default()
         };
         assert_eq!(
@@ -433,5 +495,52 @@ mod tests {
             ..quiet
         };
         assert!(epoch_status(&nan, &IntegrityConfig::default()).contains(StatusFlags::HPL_EXCEEDED));
+    }
+
+    /// The flags follow the configured thresholds, not constants: the alert limit, the gate
+    /// alarm share and the landmark minimum move the decisions.
+    #[test]
+    fn flags_follow_the_configured_thresholds() {
+        let d = IntegrityConfig::default();
+        let mut gate = GateCounters::default();
+        let ok = Outcome::<f64, 2> {
+            innovation: [0.0; 2],
+            variance: [1.0; 2],
+            nis: 1.0,
+            accepted: true,
+        };
+        gate.record(&ok);
+        gate.record(&ok);
+        gate.record(&Outcome {
+            accepted: false,
+            ..ok
+        }); // one third rejected
+        let summary = EpochSummary {
+            satellites: 8,
+            gnss_used: 8,
+            landmarks_used: 4,
+            vision: Some(ScreenReport::default()),
+            gate,
+            hpl: Some(30.0),
+            ..Default::default()
+        };
+        assert_eq!(epoch_status(&summary, &d), StatusFlags::empty());
+        let strict = IntegrityConfig {
+            horizontal_alert_limit_m: 25.0,
+            gate_reject_share_alarm: 0.25,
+            landmark_min_used: 5,
+            ..d
+        };
+        let f = epoch_status(&summary, &strict);
+        assert!(f.contains(StatusFlags::HPL_EXCEEDED));
+        assert!(f.contains(StatusFlags::GATE_REJECTIONS_HIGH));
+        assert!(f.contains(StatusFlags::VISION_DEGRADED));
+        // Without camera frames (`vision: None`) the landmark minimum is not judged.
+        let no_camera = EpochSummary {
+            vision: None,
+            landmarks_used: 0,
+            ..summary
+        };
+        assert!(!epoch_status(&no_camera, &strict).contains(StatusFlags::VISION_DEGRADED));
     }
 }

@@ -1,5 +1,5 @@
 //! Rejection of landmarks on moving objects without neural networks: track consistency over
-//! time. Two signals per landmark slot, over its last `window` frames:
+//! time. Two signals per landmark slot, over its last `landmark_window` frames:
 //! - apparent ground motion: the least-squares velocity of the point where the landmark's ray
 //!   meets the terrain, minus the median velocity of all tracked landmarks (the common part is
 //!   INS drift, not object motion), tested as chi-square with 2 degrees of freedom;
@@ -7,7 +7,7 @@
 //!
 //! A flagged track is rejected, but never more than `landmark_max_reject_share` of the epoch's
 //! usable landmarks: beyond that share the most consistent flagged ones are kept, so the filter
-//! cannot starve.
+//! cannot starve. Every threshold is a field of the model's [`IntegrityConfig`].
 
 // Negated comparisons are deliberate: a NaN must fail every range check.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -20,18 +20,6 @@ const MIN_FIT_SAMPLES: usize = 3;
 /// Fewest candidates whose median velocity is taken as the common (INS drift) motion; with
 /// fewer, the common motion is taken as zero.
 const MIN_CONSENSUS: usize = 3;
-
-/// Settings of the moving-object test that the model's integrity settings do not carry.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct MotionConfig {
-    /// Frames of history the test uses (at most the monitor's `W`).
-    pub window: usize,
-    /// Standard deviation of one apparent ground position, per horizontal axis, m (pixel noise
-    /// times range over focal length, plus the INS's frame-to-frame noise).
-    pub ground_sigma_m: f64,
-    /// False-alarm probability of each of the two tests per track and frame.
-    pub false_alarm: f64,
-}
 
 /// One landmark measurement offered to the screen in an epoch.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -172,20 +160,14 @@ impl<const N: usize, const W: usize> MotionMonitor<N, W> {
         time_s: f64,
         candidates: &mut [LandmarkCandidate],
         config: &IntegrityConfig,
-        motion: &MotionConfig,
     ) -> Result<ScreenReport, IntegrityError> {
         config.validate()?;
-        if !(time_s.is_finite()
-            && motion.ground_sigma_m.is_finite()
-            && motion.false_alarm.is_finite())
-        {
+        if !time_s.is_finite() {
             return Err(IntegrityError::NonFinite);
         }
-        let window = motion.window.min(W);
-        if motion.ground_sigma_m <= 0.0
-            || !(motion.false_alarm > 0.0 && motion.false_alarm < 0.5)
-            || window < MIN_FIT_SAMPLES
-        {
+        let window = (config.landmark_window as usize).min(W);
+        if window < MIN_FIT_SAMPLES {
+            // The monitor's own history is too short for the velocity fit.
             return Err(IntegrityError::OutOfRange);
         }
         if candidates.len() > 64 {
@@ -205,7 +187,7 @@ impl<const N: usize, const W: usize> MotionMonitor<N, W> {
                 return Err(IntegrityError::OutOfRange);
             }
         }
-        let velocity_threshold = chi_square_upper_quantile(motion.false_alarm, 2)?;
+        let velocity_threshold = chi_square_upper_quantile(config.landmark_false_alarm, 2)?;
         // All inputs are valid: record.
         for c in candidates.iter() {
             let s = &mut self.slots[c.slot];
@@ -229,7 +211,7 @@ impl<const N: usize, const W: usize> MotionMonitor<N, W> {
         } else {
             [0.0, 0.0]
         };
-        let sigma2 = motion.ground_sigma_m * motion.ground_sigma_m;
+        let sigma2 = config.landmark_ground_sigma_m * config.landmark_ground_sigma_m;
         let mut report = ScreenReport::default();
         for c in candidates.iter_mut() {
             let mut score: f64 = 0.0;
@@ -241,7 +223,8 @@ impl<const N: usize, const W: usize> MotionMonitor<N, W> {
             let n_nis = s.nis_count.min(window);
             if n_nis > 0 {
                 let sum: f64 = (0..n_nis).map(|k| s.nis[(s.nis_count - 1 - k) % W]).sum();
-                let threshold = chi_square_upper_quantile(motion.false_alarm, 2 * n_nis as u32)?;
+                let threshold =
+                    chi_square_upper_quantile(config.landmark_false_alarm, 2 * n_nis as u32)?;
                 score = score.max(sum / threshold);
             }
             c.score = score;
@@ -302,11 +285,13 @@ fn median(values: &mut [f64]) -> f64 {
 mod tests {
     use super::*;
 
-    fn motion() -> MotionConfig {
-        MotionConfig {
-            window: 10,
-            ground_sigma_m: 0.4,
-            false_alarm: 1e-3,
+    /// The tests' settings: 10 frames, 0.4 m ground noise, 1e-3 false alarms.
+    fn config() -> IntegrityConfig {
+        IntegrityConfig {
+            landmark_window: 10,
+            landmark_ground_sigma_m: 0.4,
+            landmark_false_alarm: 1e-3,
+            ..IntegrityConfig::DEFAULT
         }
     }
 
@@ -315,7 +300,7 @@ mod tests {
     #[test]
     fn movers_are_rejected_and_common_drift_is_not() {
         let mut mon = MotionMonitor::<10, 10>::new();
-        let config = IntegrityConfig::default();
+        let config = config();
         let own_velocity = |slot: usize| match slot {
             2 => [2.0, 0.0],
             5 => [0.0, -2.5],
@@ -336,7 +321,7 @@ mod tests {
                     -5.0 * slot as f64 + v[1] * t + drift[1] + 0.4 * rng.gaussian(),
                 ];
             }
-            last = mon.screen(t, &mut cands, &config, &motion()).unwrap();
+            last = mon.screen(t, &mut cands, &config).unwrap();
         }
         assert_eq!(last.rejected, 3, "{last:?}");
         for c in &cands {
@@ -351,7 +336,7 @@ mod tests {
     #[test]
     fn reject_share_caps_rejections_and_keeps_the_best() {
         let mut mon = MotionMonitor::<4, 8>::new();
-        let config = IntegrityConfig::default(); // share 0.5
+        let config = config(); // share 0.5
         let mut cands = [LandmarkCandidate::default(); 4];
         for frame in 0..6 {
             let t = frame as f64 * 0.1;
@@ -359,14 +344,14 @@ mod tests {
                 c.slot = slot;
                 c.ground_position = [0.0, 0.0];
             }
-            mon.screen(t, &mut cands, &config, &motion()).unwrap();
+            mon.screen(t, &mut cands, &config).unwrap();
             // Slots 1..4 keep large innovations, growing with the slot number.
             for slot in 1..4 {
                 mon.record_nis(slot, 20.0 * slot as f64).unwrap();
             }
             mon.record_nis(0, 1.0).unwrap();
         }
-        let report = mon.screen(0.6, &mut cands, &config, &motion()).unwrap();
+        let report = mon.screen(0.6, &mut cands, &config).unwrap();
         assert_eq!(report.eligible, 4);
         assert_eq!(report.rejected, 2);
         assert_eq!(report.kept_by_cap, 1);
@@ -379,29 +364,29 @@ mod tests {
     #[test]
     fn young_tracks_are_not_used_and_bad_input_changes_nothing() {
         let mut mon = MotionMonitor::<4, 8>::new();
-        let config = IntegrityConfig::default();
+        let config = config();
         let mut c = [LandmarkCandidate {
             slot: 1,
             ..Default::default()
         }];
-        let r = mon.screen(0.0, &mut c, &config, &motion()).unwrap();
+        let r = mon.screen(0.0, &mut c, &config).unwrap();
         assert_eq!((r.young, r.used), (1, 0));
         assert_eq!(mon.frames_seen(1), 1);
         let before = mon.slots[1].sample_count;
         c[0].ground_position[0] = f64::NAN;
         assert_eq!(
-            mon.screen(0.1, &mut c, &config, &motion()),
+            mon.screen(0.1, &mut c, &config),
             Err(IntegrityError::NonFinite)
         );
         c[0].ground_position[0] = 0.0;
         // Time must advance.
         assert_eq!(
-            mon.screen(0.0, &mut c, &config, &motion()),
+            mon.screen(0.0, &mut c, &config),
             Err(IntegrityError::OutOfRange)
         );
         let mut dup = [c[0], c[0]];
         assert_eq!(
-            mon.screen(0.2, &mut dup, &config, &motion()),
+            mon.screen(0.2, &mut dup, &config),
             Err(IntegrityError::OutOfRange)
         );
         assert_eq!(mon.slots[1].sample_count, before);
