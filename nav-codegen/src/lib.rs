@@ -144,6 +144,12 @@ impl RuntimeDependency {
 }
 
 /// When multiply-adds are fused into `libm::fma` / `libm::fmaf`.
+///
+/// The default is [`FmaMode::Off`]: stable `no_std` Rust has no way to ask for the hardware
+/// fused multiply-add (`f32::mul_add` needs `std`, the intrinsic is unstable), and `libm`'s
+/// `fmaf` is a software routine on ARM targets (measured: it goes through soft f64 on a
+/// Cortex-M7), so fusing would make the filter slower and larger, not faster. `Target` fuses
+/// where the target profile says the hardware has FMA, for toolchains where `libm` maps to it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FmaMode {
     /// When the target profile says it has FMA.
@@ -175,7 +181,7 @@ impl Default for GenerateOptions {
         Self {
             crate_name: None,
             runtime: RuntimeDependency::workspace(),
-            fma: FmaMode::Target,
+            fma: FmaMode::Off,
             max_dt: None,
             command: None,
         }

@@ -67,8 +67,18 @@ fn snapshots_of_every_shipped_model_and_target() {
 #[test]
 fn fma_follows_the_target_and_the_option() {
     let s = small_synthesis();
-    let m7 = generate(&s, &target("cortex-m7"), &options()).unwrap();
-    let m0 = generate(&s, &target("cortex-m0"), &options()).unwrap();
+    // By default nothing is fused (libm's fmaf is software on ARM); `Target` follows the profile.
+    let by_target = GenerateOptions {
+        fma: FmaMode::Target,
+        ..options()
+    };
+    assert!(!generate(&s, &target("cortex-m7"), &options())
+        .unwrap()
+        .file("src/lib.rs")
+        .unwrap()
+        .contains("fmaf("));
+    let m7 = generate(&s, &target("cortex-m7"), &by_target).unwrap();
+    let m0 = generate(&s, &target("cortex-m0"), &by_target).unwrap();
     assert!(m7.file("src/lib.rs").unwrap().contains("libm::fmaf("));
     assert!(!m0.file("src/lib.rs").unwrap().contains("libm::fmaf("));
     let off = GenerateOptions {

@@ -577,14 +577,22 @@ impl<'a> Resolver<'a> {
         }
         let i = &self.model_file.integrity;
         let prob_ok = |p: f64| p.is_finite() && p > 0.0 && p < 1.0;
+        let share_ok = |v: f64| (0.0..=1.0).contains(&v);
+        let positive = |v: f64| v.is_finite() && v > 0.0;
         if !prob_ok(i.gnss_false_alarm)
             || !prob_ok(i.missed_detection)
-            || !(0.0..=1.0).contains(&i.landmark_max_reject_share)
+            || !prob_ok(i.landmark_false_alarm)
+            || !share_ok(i.landmark_max_reject_share)
+            || !share_ok(i.gate_reject_share_alarm)
+            || !positive(i.horizontal_alert_limit_m)
+            || !positive(i.landmark_ground_sigma_m)
+            || i.landmark_window < 3
         {
             self.diags.push(
                 Diagnostic::new(
                     "model::bad-integrity",
-                    "integrity probabilities must lie in (0, 1) and shares in [0, 1]",
+                    "integrity probabilities must lie in (0, 1), shares in [0, 1], the alert limit and \
+                     ground sigma must be positive, and the landmark window at least 3",
                 )
                 .at(self.model_file.name.loc()),
             );
@@ -1135,53 +1143,8 @@ impl<'a> Resolver<'a> {
         }
         let mut meas = vec![];
         for m in &block.measurements {
-            let mut mscope = scope.clone();
-            let mut mshapes = shapes.clone();
-            let mut inputs = vec![];
-            for i in &m.inputs {
-                declare_into(
-                    &mut mscope,
-                    &i.name,
-                    Sym::Input(shape_of(i.shape)),
-                    self.diags,
-                );
-                mshapes.insert(i.name.value.clone(), shape_of(i.shape));
-                inputs.push(InputInfo {
-                    name: i.name.value.clone(),
-                    shape: shape_of(i.shape),
-                    unit: opt(&i.unit),
-                    doc: opt(&i.doc),
-                    block: block_name.clone(),
-                });
-            }
-            for d in &m.definitions {
-                if let Some(eq) = d.as_str().find('=') {
-                    let name = d.as_str()[..eq].trim();
-                    if is_identifier(name) {
-                        declare_into(
-                            &mut mscope,
-                            &d.with_value(name),
-                            Sym::Definition,
-                            self.diags,
-                        );
-                    }
-                }
-            }
-            let mut pending = vec![];
-            for d in &m.definitions {
-                if let Some((name, expr, offset)) = self.parse_named(d) {
-                    pending.push(PendingDef {
-                        name,
-                        expr,
-                        text: d.clone(),
-                        offset,
-                        kind: DefinitionKind::Plain,
-                        doc: String::new(),
-                        block: block_name.clone(),
-                    });
-                }
-            }
-            let defs = self.order_and_shape(pending, &mscope, &mut mshapes);
+            let (mscope, mshapes, inputs, defs) =
+                self.local_scope(&scope, &shapes, &m.inputs, &m.definitions, &block_name);
             if m.h.is_empty() {
                 self.diags.push(
                     Diagnostic::new(
@@ -1352,53 +1315,13 @@ impl<'a> Resolver<'a> {
                         .help("only slot blocks are initialised per slot; add `slot: \"...\"` or remove `init`"),
                 );
             }
-            let mut iscope = scope.clone();
-            let mut ishapes = shapes.clone();
-            let mut inputs = vec![];
-            for i in &init.inputs {
-                declare_into(
-                    &mut iscope,
-                    &i.name,
-                    Sym::Input(shape_of(i.shape)),
-                    self.diags,
-                );
-                ishapes.insert(i.name.value.clone(), shape_of(i.shape));
-                inputs.push(InputInfo {
-                    name: i.name.value.clone(),
-                    shape: shape_of(i.shape),
-                    unit: opt(&i.unit),
-                    doc: opt(&i.doc),
-                    block: block_name.clone(),
-                });
-            }
-            for d in &init.definitions {
-                if let Some(eq) = d.as_str().find('=') {
-                    let name = d.as_str()[..eq].trim();
-                    if is_identifier(name) {
-                        declare_into(
-                            &mut iscope,
-                            &d.with_value(name),
-                            Sym::Definition,
-                            self.diags,
-                        );
-                    }
-                }
-            }
-            let mut pending = vec![];
-            for d in &init.definitions {
-                if let Some((name, expr, offset)) = self.parse_named(d) {
-                    pending.push(PendingDef {
-                        name,
-                        expr,
-                        text: d.clone(),
-                        offset,
-                        kind: DefinitionKind::Plain,
-                        doc: String::new(),
-                        block: block_name.clone(),
-                    });
-                }
-            }
-            let defs = self.order_and_shape(pending, &iscope, &mut ishapes);
+            let (iscope, ishapes, inputs, defs) = self.local_scope(
+                &scope,
+                &shapes,
+                &init.inputs,
+                &init.definitions,
+                &block_name,
+            );
             let mut noise = vec![];
             for n in &init.noise {
                 match ishapes.get(n.input.as_str()) {
@@ -1628,6 +1551,72 @@ impl<'a> Resolver<'a> {
         }
         // Definitions/truth names of a slot block must not collide with globals (checked by
         // order_and_shape against `scope`).
+    }
+
+    /// The scope of a measurement or a slot initialisation: the block's scope plus its own
+    /// inputs and definitions (checked and in dependency order).
+    #[allow(clippy::type_complexity)]
+    fn local_scope(
+        &mut self,
+        scope: &BTreeMap<String, Decl>,
+        shapes: &HashMap<String, Shape>,
+        inputs: &[schema::Input],
+        definitions: &[Text],
+        block_name: &str,
+    ) -> (
+        BTreeMap<String, Decl>,
+        HashMap<String, Shape>,
+        Vec<InputInfo>,
+        Vec<Definition>,
+    ) {
+        let mut lscope = scope.clone();
+        let mut lshapes = shapes.clone();
+        let mut infos = vec![];
+        for i in inputs {
+            declare_into(
+                &mut lscope,
+                &i.name,
+                Sym::Input(shape_of(i.shape)),
+                self.diags,
+            );
+            lshapes.insert(i.name.value.clone(), shape_of(i.shape));
+            infos.push(InputInfo {
+                name: i.name.value.clone(),
+                shape: shape_of(i.shape),
+                unit: opt(&i.unit),
+                doc: opt(&i.doc),
+                block: block_name.to_string(),
+            });
+        }
+        for d in definitions {
+            if let Some(eq) = d.as_str().find('=') {
+                let name = d.as_str()[..eq].trim();
+                if is_identifier(name) {
+                    declare_into(
+                        &mut lscope,
+                        &d.with_value(name),
+                        Sym::Definition,
+                        self.diags,
+                    );
+                }
+            }
+        }
+        let mut pending = vec![];
+        for d in definitions {
+            if let Some((name, expr, offset)) = self.parse_named(d) {
+                pending.push(PendingDef {
+                    name,
+                    expr,
+                    text: d.clone(),
+                    offset,
+                    kind: DefinitionKind::Plain,
+                    doc: String::new(),
+                    block: block_name.to_string(),
+                });
+            }
+        }
+        let defs = self.order_and_shape(pending, &lscope, &mut lshapes);
+        (lscope, lshapes, infos, defs)
     }
 
     /// Evaluate a constant expression (parameters and numbers only) of the given shape.

@@ -353,6 +353,18 @@ pub struct IntegritySettings {
     /// Largest share of an epoch's landmark measurements that may be rejected before the
     /// gate is relaxed so the filter cannot starve.
     pub landmark_max_reject_share: f64,
+    /// Horizontal alert limit the protection level is compared with, m.
+    pub horizontal_alert_limit_m: f64,
+    /// Share of gate rejections in an epoch that raises the alarm flag.
+    pub gate_reject_share_alarm: f64,
+    /// Fewest landmarks per epoch before vision is flagged degraded.
+    pub landmark_min_used: u32,
+    /// Frames of a track's history the moving-object screen looks at (>= 3).
+    pub landmark_window: u32,
+    /// Standard deviation of a static landmark's apparent ground position, m.
+    pub landmark_ground_sigma_m: f64,
+    /// Probability of false alarm of the moving-object screen.
+    pub landmark_false_alarm: f64,
 }
 
 impl Default for IntegritySettings {
@@ -363,6 +375,12 @@ impl Default for IntegritySettings {
             missed_detection: 1e-7,
             landmark_min_track: 3,
             landmark_max_reject_share: 0.5,
+            horizontal_alert_limit_m: 40.0,
+            gate_reject_share_alarm: 0.5,
+            landmark_min_used: 3,
+            landmark_window: 10,
+            landmark_ground_sigma_m: 0.5,
+            landmark_false_alarm: 1e-3,
         }
     }
 }

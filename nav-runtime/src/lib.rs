@@ -1,9 +1,9 @@
 //! # nav-runtime
 //!
 //! Everything a firmware needs around a navsynth-generated filter, as a `no_std` library:
-//! WGS-84 geodesy, strapdown INS mechanisation, GNSS and camera measurement prediction,
-//! landmark management and integrity monitoring. Generated filter crates depend only on this
-//! crate (and `libm`).
+//! WGS-84 geodesy, strapdown INS mechanisation and static alignment, GNSS and camera
+//! measurement prediction, landmark management and integrity monitoring. Generated filter
+//! crates depend only on this crate (and `libm`).
 // no_std unless the `std` feature is on; unit tests always have std (for printing figures).
 #![cfg_attr(not(any(feature = "std", test)), no_std)]
 #![forbid(unsafe_code)]

@@ -1,3 +1,5 @@
+#![allow(clippy::needless_range_loop)]
+
 //! The structural pattern of P is closed and not trivially full: a model with a decoupled
 //! subsystem keeps its cross-covariances structurally zero, and a dense EKF run on the same
 //! model keeps exactly those entries at 0.0.

@@ -1,6 +1,7 @@
 //! Strapdown inertial navigation: integrates IMU increments into a nominal position, velocity and
 //! attitude in the local-level ENU frame, compensates the sensors with the filter's estimates and
-//! applies the filter's closed-loop corrections.
+//! applies the filter's closed-loop corrections. [`align`] finds the initial attitude of a
+//! stationary IMU (levelling and gyrocompassing) for [`InsInit`].
 //!
 //! # Conventions (fixed project-wide)
 //! - Navigation frame `n`: local-level, wander-free ENU (x east, y north, z up) at the current
