@@ -16,6 +16,7 @@
 
 pub mod diagnostic;
 pub mod expr;
+mod load;
 pub mod model;
 pub mod report;
 pub mod resolve;
