@@ -25,6 +25,10 @@ pub struct FunctionFigures {
     pub ir: OpCounts,
     /// Instructions of the IR (equal to `ir.total()`).
     pub instructions: usize,
+    /// The same function in a dense EKF (predict and updates; `None` for slot functions).
+    pub dense: Option<usize>,
+    /// Its structural lower bound (predict and updates).
+    pub lower_bound: Option<usize>,
 }
 
 /// One 10 Hz cycle: predict, `satellites` x (pseudorange + rate), `landmarks` landmark updates.
@@ -61,8 +65,15 @@ pub fn functions(s: &Synthesis) -> Vec<FunctionFigures> {
             name: f.name.clone(),
             ir: f.op_counts(),
             instructions: f.program.instructions.len(),
+            dense: compared(&f.kind).then(|| dense_ops(s, &f.kind, &f.name)),
+            lower_bound: compared(&f.kind).then(|| bound_ops(s, &f.kind, &f.name)),
         })
         .collect()
+}
+
+/// Functions the dense EKF and the bound are modelled for.
+fn compared(kind: &FunctionKind) -> bool {
+    matches!(kind, FunctionKind::Predict | FunctionKind::Update { .. })
 }
 
 fn ops(s: &Synthesis, name: &str) -> usize {
@@ -265,21 +276,23 @@ pub fn report(s: &Synthesis) -> String {
     }
     let _ = writeln!(
         out,
-        "\n{:<36} {:>8} {:>8} {:>8} {:>7} {:>6} {:>6}",
-        "function", "ops", "mul", "add/sub", "div", "sqrt", "trig"
+        "\n{:<36} {:>8} {:>8} {:>8} {:>7} {:>6} {:>6} {:>10} {:>8}",
+        "function", "ops", "mul", "add/sub", "div", "sqrt", "trig", "dense EKF", "bound"
     );
     for f in functions(s) {
         let o = f.ir;
         let _ = writeln!(
             out,
-            "{:<36} {:>8} {:>8} {:>8} {:>7} {:>6} {:>6}",
+            "{:<36} {:>8} {:>8} {:>8} {:>7} {:>6} {:>6} {:>10} {:>8}",
             f.name,
             o.total(),
             o.mul,
             o.add + o.sub + o.neg,
             o.div,
             o.sqrt,
-            o.trig
+            o.trig,
+            f.dense.map_or("-".to_string(), |v| v.to_string()),
+            f.lower_bound.map_or("-".to_string(), |v| v.to_string())
         );
     }
     let slots = s
