@@ -812,7 +812,8 @@ impl Graph {
         self.plain_binary(BinaryOp::Div, a, b)
     }
 
-    /// `a ^ b`, with `x^1 = x`, `x^0 = 1` (as `powf`, also for `x = 0`) and constant folding.
+    /// `a ^ b`, with `x^1 = x`, `x^0 = 1` (as `powf`, also for `x = 0`), `x^2 = x*x`,
+    /// `x^3`, `x^0.5 = sqrt(x)`, `x^1.5 = x*sqrt(x)`, `x^-1 = 1/x`, and constant folding.
     pub fn pow(&mut self, base: NodeId, exponent: NodeId) -> NodeId {
         if let Some(folded) = self.fold_binary(BinaryOp::Pow, base, exponent) {
             return folded;
@@ -822,6 +823,26 @@ impl Graph {
         }
         if self.is_zero(exponent) {
             return self.one();
+        }
+        // Small constant exponents become products and roots: exact rewrites (a square root and
+        // a product are correctly rounded, powf is not even required to be), and far cheaper
+        // than a powf call on a microcontroller.
+        match self.as_const(exponent) {
+            Some(2.0) => return self.mul(base, base),
+            Some(3.0) => {
+                let sq = self.mul(base, base);
+                return self.mul(sq, base);
+            }
+            Some(0.5) => return self.sqrt(base),
+            Some(1.5) => {
+                let root = self.sqrt(base);
+                return self.mul(base, root);
+            }
+            Some(-1.0) => {
+                let one = self.one();
+                return self.div(one, base);
+            }
+            _ => {}
         }
         self.plain_binary(BinaryOp::Pow, base, exponent)
     }
@@ -1434,10 +1455,14 @@ mod tests {
         assert_eq!(g.display(d).to_string(), "c - (a + b)");
         let n = g.neg(p);
         assert_eq!(g.display(n).to_string(), "-(c*(a + b))");
-        let two = g.constant(2.0).unwrap();
-        let q = g.pow(s, two);
+        let e = g.constant(2.5).unwrap();
+        let q = g.pow(s, e);
         let t = g.atan2(q, a);
-        assert_eq!(g.display(t).to_string(), "atan2((a + b)^2, a)");
+        assert_eq!(g.display(t).to_string(), "atan2((a + b)^2.5, a)");
+        // Small constant exponents are products and roots.
+        let two = g.constant(2.0).unwrap();
+        let sq = g.pow(s, two);
+        assert_eq!(sq, g.mul(s, s));
         let m2 = g.constant(-2.0).unwrap();
         let m = g.mul(m2, a);
         assert_eq!(g.display(m).to_string(), "a*(-2)");
