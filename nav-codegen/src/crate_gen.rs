@@ -857,6 +857,7 @@ impl Gen<'_> {
             traits.push("GnssFilter".into());
         }
         let landmark = self.landmark_impl();
+        let integrity = self.integrity_const()?;
         if !landmark.is_empty() {
             traits.push("LandmarkFilter".into());
         }
@@ -889,6 +890,8 @@ impl Gen<'_> {
             /// The initial covariance (diagonal, from the model's initial sigmas), packed.
             #lints
             pub const INITIAL_P: [Real; N_COV] = [#(#initial),*];
+
+            #integrity
 
             /// Named indices of the error states.
             pub mod idx {
@@ -1263,9 +1266,12 @@ impl Gen<'_> {
         Ok(out)
     }
 
-    /// `LandmarkFilter` when the model's landmark slots fit the trait: a 2-component
-    /// `landmark` measurement with the single vector input the trait's `p_ref` fills, and
-    /// map-building initialisation inputs the trait supplies (`u`, `v` from `z`).
+    /// `LandmarkFilter` when the model's landmark slots fit the trait: a slot block of kind
+    /// `landmark` whose 2-component `landmark` measurement takes the single vector input `P`
+    /// (the trait's `p_ref`), whose map-building initialisation takes exactly the scalar
+    /// inputs `u`, `v` (the trait's `z`) and `h_ground` (the trait's `h_ground`), and whose
+    /// every slot has its update, both initialisations and drop. Anything else gets no impl
+    /// (the inherent methods remain).
     fn landmark_impl(&self) -> TokenStream {
         let Some((bi, block)) = self
             .model
@@ -1280,30 +1286,23 @@ impl Gen<'_> {
             .model
             .measurements
             .iter()
-            .find(|m| m.kind == "landmark" && m.slot.is_some())
+            .find(|m| m.kind == "landmark" && m.block == block.block && m.slot.is_some())
         else {
             return TokenStream::new();
         };
         let Some(meas) = self.meas_structs.get(&m.kind) else {
             return TokenStream::new();
         };
-        if m.h.len() != 2 || meas.fields.len() != 1 || meas.fields[0].0.shape != Shape::Vector {
+        let [(p_info, p_field)] = meas.fields.as_slice() else {
+            return TokenStream::new();
+        };
+        if m.h.len() != 2 || p_info.name != "P" || p_info.shape != Shape::Vector {
             return TokenStream::new();
         }
-        // The trait's map-building init passes (p_ref, z): only inputs named u, v fit.
-        let init_fields: Option<Vec<TokenStream>> = match self.init_structs.get(&bi) {
-            None => Some(Vec::new()),
-            Some(s) => s
-                .fields
-                .iter()
-                .map(|(info, field)| match info.name.as_str() {
-                    "u" => Some(quote!(#field: z[0])),
-                    "v" => Some(quote!(#field: z[1])),
-                    _ => None,
-                })
-                .collect(),
+        let Some(init_struct) = self.init_structs.get(&bi) else {
+            return TokenStream::new();
         };
-        let Some(init_fields) = init_fields else {
+        let Some(init_fields) = landmark_init_fields(init_struct) else {
             return TokenStream::new();
         };
         let has = |name: String| self.synthesis.functions.iter().any(|f| f.name == name);
@@ -1313,33 +1312,21 @@ impl Gen<'_> {
                 && has(format!("init_{}_{k}_map_based", block.slot))
                 && has(format!("drop_{}_{k}", block.slot))
         });
-        if !complete {
+        if block.count == 0 || !complete {
             return TokenStream::new();
         }
         let real = &self.real_ty;
         let slots = lit(block.count as usize);
         let meas_name = &meas.name;
-        let p_field = &meas.fields[0].1;
-        let init_arg = match self.init_structs.get(&bi) {
-            Some(s) => {
-                let s = &s.name;
-                quote!(&#s { #(#init_fields),* },)
-            }
-            None => TokenStream::new(),
-        };
-        let z_unused = if init_fields.is_empty() {
-            quote!(_z)
-        } else {
-            quote!(z)
-        };
+        let init_name = &init_struct.name;
         quote! {
             impl LandmarkFilter for Filter {
                 const SLOTS: usize = #slots;
                 fn update_landmark(&mut self, slot: usize, inputs: &Inputs, p_ref: [#real; 3], z: [#real; 2]) -> Result<Outcome<#real, 2>, FilterError> {
                     Filter::update_landmark(self, slot, inputs, &#meas_name { #p_field: p_ref }, z)
                 }
-                fn init_landmark_map_building(&mut self, slot: usize, inputs: &Inputs, _p_ref: [#real; 3], #z_unused: [#real; 2]) -> Result<(), FilterError> {
-                    Filter::init_landmark_map_building(self, slot, inputs, #init_arg)
+                fn init_landmark_map_building(&mut self, slot: usize, inputs: &Inputs, z: [#real; 2], h_ground: #real) -> Result<(), FilterError> {
+                    Filter::init_landmark_map_building(self, slot, inputs, &#init_name { #(#init_fields),* })
                 }
                 fn init_landmark_map_based(&mut self, slot: usize, sigma_map: #real) -> Result<(), FilterError> {
                     Filter::init_landmark_map_based(self, slot, sigma_map)
@@ -1349,6 +1336,69 @@ impl Gen<'_> {
                 }
             }
         }
+    }
+
+    /// `pub const INTEGRITY`: the model's integrity thresholds as nav-runtime's
+    /// `IntegrityConfig`, so runtime code takes them from the model. The settings are
+    /// destructured field by field: a field added to `IntegritySettings` fails to compile
+    /// here, and one added to `IntegrityConfig` fails to compile in the generated crate,
+    /// rather than either being silently defaulted.
+    fn integrity_const(&self) -> Result<TokenStream, CodegenError> {
+        let nav_model::schema::IntegritySettings {
+            gnss_false_alarm,
+            gnss_min_satellites,
+            missed_detection,
+            landmark_min_track,
+            landmark_max_reject_share,
+            horizontal_alert_limit_m,
+            gate_reject_share_alarm,
+            landmark_min_used,
+            landmark_window,
+            landmark_ground_sigma_m,
+            landmark_false_alarm,
+        } = &self.model.integrity;
+        // The config's reals are f64 on every target (they are thresholds, not filter math).
+        let real = |v: f64| RealKind::F64.literal(v).map(|l| l.standalone());
+        let count = |v: u32| proc_macro2::Literal::u32_unsuffixed(v);
+        let (gnss_false_alarm, missed_detection, landmark_max_reject_share) = (
+            real(*gnss_false_alarm)?,
+            real(*missed_detection)?,
+            real(*landmark_max_reject_share)?,
+        );
+        let (horizontal_alert_limit_m, gate_reject_share_alarm) = (
+            real(*horizontal_alert_limit_m)?,
+            real(*gate_reject_share_alarm)?,
+        );
+        let (landmark_ground_sigma_m, landmark_false_alarm) = (
+            real(*landmark_ground_sigma_m)?,
+            real(*landmark_false_alarm)?,
+        );
+        let (gnss_min_satellites, landmark_min_track, landmark_min_used, landmark_window) = (
+            count(*gnss_min_satellites),
+            count(*landmark_min_track),
+            count(*landmark_min_used),
+            count(*landmark_window),
+        );
+        let doc = doc_text(&format!(
+            "Integrity-monitoring thresholds of model `{}` (its `integrity` settings), for nav-runtime's RAIM, gate and landmark monitors.",
+            self.model.name
+        ));
+        Ok(quote! {
+            #[doc = #doc]
+            pub const INTEGRITY: nav_runtime::integrity::IntegrityConfig = nav_runtime::integrity::IntegrityConfig {
+                gnss_false_alarm: #gnss_false_alarm,
+                gnss_min_satellites: #gnss_min_satellites,
+                missed_detection: #missed_detection,
+                horizontal_alert_limit_m: #horizontal_alert_limit_m,
+                gate_reject_share_alarm: #gate_reject_share_alarm,
+                landmark_min_track: #landmark_min_track,
+                landmark_max_reject_share: #landmark_max_reject_share,
+                landmark_min_used: #landmark_min_used,
+                landmark_window: #landmark_window,
+                landmark_ground_sigma_m: #landmark_ground_sigma_m,
+                landmark_false_alarm: #landmark_false_alarm,
+            };
+        })
     }
 
     fn crate_doc(
@@ -1399,6 +1449,35 @@ impl Gen<'_> {
     }
 }
 
+/// The field initialisers of a landmark init-input struct from the trait's `z` and
+/// `h_ground`, when its inputs are exactly the scalars `u`, `v` and `h_ground` (any order);
+/// `None` for any other input set.
+fn landmark_init_fields(init: &InputStruct) -> Option<Vec<TokenStream>> {
+    let mut seen = [false; 3];
+    let mut fields = Vec::new();
+    for (info, field) in &init.fields {
+        if info.shape != Shape::Scalar {
+            return None;
+        }
+        let (k, value) = match info.name.as_str() {
+            "u" => (0, quote!(z[0])),
+            "v" => (1, quote!(z[1])),
+            "h_ground" => (2, quote!(h_ground)),
+            _ => return None,
+        };
+        if std::mem::replace(&mut seen[k], true) {
+            return None;
+        }
+        // Shorthand when the field is spelled like the value (clippy: redundant_field_names).
+        fields.push(if *field == value.to_string() {
+            quote!(#field)
+        } else {
+            quote!(#field: #value)
+        });
+    }
+    seen.iter().all(|s| *s).then_some(fields)
+}
+
 fn group_doc(model: &Model, group: usize) -> String {
     model
         .groups
@@ -1414,4 +1493,57 @@ fn format_items(items: TokenStream) -> Result<String, CodegenError> {
         message: format!("generated code does not parse: {e}"),
     })?;
     Ok(prettyplease::unparse(&file))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn init_struct(inputs: &[(&str, Shape)]) -> InputStruct {
+        let inputs: Vec<InputInfo> = inputs
+            .iter()
+            .map(|(name, shape)| InputInfo {
+                name: (*name).into(),
+                shape: *shape,
+                unit: String::new(),
+                doc: String::new(),
+                block: "landmarks".into(),
+            })
+            .collect();
+        InputStruct::new("LandmarkInitInputs", &inputs).unwrap()
+    }
+
+    fn fields(inputs: &[(&str, Shape)]) -> Option<Vec<String>> {
+        landmark_init_fields(&init_struct(inputs))
+            .map(|f| f.iter().map(|t| t.to_string().replace(' ', "")).collect())
+    }
+
+    /// Exactly the scalars u, v, h_ground (any order) map onto the trait's `z` and
+    /// `h_ground`; any other input set means no trait impl.
+    #[test]
+    fn only_the_u_v_h_ground_init_fits_the_trait() {
+        use Shape::{Scalar, Vector};
+        assert_eq!(
+            fields(&[("u", Scalar), ("v", Scalar), ("h_ground", Scalar)]),
+            Some(vec!["u:z[0]".into(), "v:z[1]".into(), "h_ground".into()])
+        );
+        assert_eq!(
+            fields(&[("h_ground", Scalar), ("v", Scalar), ("u", Scalar)]),
+            Some(vec!["h_ground".into(), "v:z[1]".into(), "u:z[0]".into()])
+        );
+        for other in [
+            &[("u", Scalar), ("v", Scalar)][..],
+            &[("u", Scalar), ("v", Scalar), ("depth", Scalar)][..],
+            &[
+                ("u", Scalar),
+                ("v", Scalar),
+                ("h_ground", Scalar),
+                ("w", Scalar),
+            ][..],
+            &[("u", Scalar), ("v", Scalar), ("h_ground", Vector)][..],
+            &[][..],
+        ] {
+            assert_eq!(fields(other), None, "{other:?}");
+        }
+    }
 }

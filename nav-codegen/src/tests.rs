@@ -210,3 +210,80 @@ fn generated_crate_builds_and_is_clippy_clean() {
         );
     }
 }
+
+/// The generated filter implements nav-runtime's `LandmarkFilter` and carries the model's
+/// integrity settings: a one-slot crate is generated, an integration test
+/// (`src/testdata/landmark_trait.rs`) is added to it, and `cargo test` runs it there. The
+/// test drives the filter through the trait and the runtime's landmark manager and checks
+/// the map-building covariance against finite differences of the runtime's own reference.
+#[test]
+fn generated_filter_is_a_landmark_filter_the_manager_can_drive() {
+    let mut synthesis = small_synthesis();
+    // Non-default integrity settings, so the test sees the model's values, not the defaults.
+    synthesis.model.integrity.horizontal_alert_limit_m = 25.0;
+    synthesis.model.integrity.landmark_window = 7;
+    let model = &synthesis.model;
+    let parameter = |name: &str| {
+        model
+            .parameter(name)
+            .unwrap_or_else(|| panic!("the model has no parameter `{name}`"))
+    };
+    let constants = format!(
+        "const SIGMA_IMAGE: f64 = {:?};\nconst SIGMA_TERRAIN: f64 = {:?};\nconst ALERT_LIMIT_M: f64 = {:?};\nconst LANDMARK_WINDOW: u32 = {};\n\n",
+        parameter("sigma_px") / parameter("focal_px"),
+        parameter("sigma_terrain"),
+        model.integrity.horizontal_alert_limit_m,
+        model.integrity.landmark_window,
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("filter");
+    let options = GenerateOptions {
+        crate_name: Some("generated-filter".into()),
+        ..GenerateOptions::default()
+    };
+    let generated = generate_into(&synthesis, &target("host"), &options, &out).unwrap();
+    let lib = generated.file("src/lib.rs").unwrap();
+    assert!(lib.contains("impl LandmarkFilter for Filter"), "no impl");
+    assert!(
+        lib.contains("Implements: ErrorStateFilter, InsErrorFilter, GnssFilter, LandmarkFilter.")
+    );
+    std::fs::create_dir_all(out.join("tests")).unwrap();
+    let test = format!("{constants}{}", include_str!("testdata/landmark_trait.rs"));
+    std::fs::write(out.join("tests/landmark_trait.rs"), test).unwrap();
+    let output = std::process::Command::new(env!("CARGO"))
+        .args(["test", "--quiet"])
+        .current_dir(&out)
+        .env("CARGO_TARGET_DIR", dir.path().join("target"))
+        .env_remove("RUSTFLAGS")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        output.status.success(),
+        "cargo test failed:\n{stdout}\n{stderr}"
+    );
+    // All three tests ran (a filter or a typo must not make it pass vacuously).
+    assert!(stdout.contains("3 passed"), "{stdout}");
+}
+
+/// The integrity constant carries the model's values, with the target's float type not
+/// leaking into it (thresholds are f64 everywhere); a value no literal can hold is an error.
+#[test]
+fn integrity_constant_mirrors_the_model_settings() {
+    let mut s = small_synthesis();
+    s.model.integrity.gnss_false_alarm = 2.5e-6;
+    s.model.integrity.gnss_min_satellites = 6;
+    let g = generate(&s, &target("cortex-m0"), &options()).unwrap();
+    let lib = g.file("src/lib.rs").unwrap();
+    let start = lib.find("pub const INTEGRITY").expect("INTEGRITY emitted");
+    let item = &lib[start..start + lib[start..].find("};").unwrap()];
+    assert!(item.contains("gnss_false_alarm: 2.5e-6_f64"), "{item}");
+    assert!(item.contains("gnss_min_satellites: 6,"), "{item}");
+    assert!(item.contains("landmark_false_alarm: 0.001_f64"), "{item}");
+    s.model.integrity.horizontal_alert_limit_m = f64::NAN;
+    assert!(matches!(
+        generate(&s, &target("host"), &options()),
+        Err(CodegenError::ConstantOutOfRange { .. })
+    ));
+}

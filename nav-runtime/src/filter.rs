@@ -122,16 +122,22 @@ pub trait LandmarkFilter: ErrorStateFilter {
         p_ref: [Self::Real; 3],
         z: [Self::Real; 2],
     ) -> Result<Outcome<Self::Real, 2>, FilterError>;
-    /// Map-building initialisation of `slot` at first sight: the landmark's reference was
-    /// computed from the INS (`p_ref`, from the image point `z` and the terrain height), so its
-    /// error is correlated with the INS errors; P is augmented through the model's
-    /// initialisation Jacobian.
+    /// Map-building initialisation of `slot` at first sight of its landmark, from what the
+    /// model's initialisation needs: the normalised image point `z` of that first sight and
+    /// the terrain height `h_ground` (m, same datum as the INS altitude) under the landmark.
+    ///
+    /// The runtime references the landmark from the same sighting: the camera ray through `z`
+    /// from the INS pose in `inputs`, intersected with the terrain at `h_ground`
+    /// ([`crate::landmarks::ray_terrain_intersection`]). The slot's error state is the error
+    /// of that reference (reference − true): it is correlated with the INS errors, so the
+    /// filter sets it and augments P through the model's initialisation Jacobian, adding the
+    /// image-point and terrain-height noise.
     fn init_landmark_map_building(
         &mut self,
         slot: usize,
         inputs: &Self::Inputs,
-        p_ref: [Self::Real; 3],
         z: [Self::Real; 2],
+        h_ground: Self::Real,
     ) -> Result<(), FilterError>;
     /// Map-based initialisation: a landmark from an a-priori map with its own accuracy
     /// (`sigma_map`, metres, per axis), uncorrelated with everything else.

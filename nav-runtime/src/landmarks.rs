@@ -313,7 +313,8 @@ impl<T: Real, const N: usize> LandmarkManager<T, N> {
             }
             None => {
                 let p = ray_terrain_intersection(pose, &self.camera_to_body, z, terrain_height)?;
-                filter.init_landmark_map_building(slot, inputs, p, z)?;
+                // The filter derives the error of `p` from the same sighting.
+                filter.init_landmark_map_building(slot, inputs, z, terrain_height)?;
                 (p, ReferenceSource::Built, false)
             }
         };
@@ -491,10 +492,19 @@ mod tests {
         assert!(a.initialised && a.use_now);
         assert_eq!(m.entry(a.slot).unwrap().source, ReferenceSource::Map);
         assert_eq!(f.covariance(5 + 3 * a.slot, 5 + 3 * a.slot), Some(0.25));
+        let direct = {
+            let mut g = f.clone();
+            g.init_landmark_map_building(1, &p, [0.1, 0.0], 500.0)
+                .unwrap();
+            g
+        };
         let b = m
             .observe(&mut f, &p, &p, 500, [0.1, 0.0], &map, 500.0)
             .unwrap();
         assert!(b.initialised && !b.use_now);
+        // The manager hands the filter the sighting and terrain height it built the
+        // reference from.
+        assert_eq!((b.slot, &f), (1, &direct));
         assert_eq!(m.entry(b.slot).unwrap().source, ReferenceSource::Built);
         // Seen again: same slot, usable.
         let again = m

@@ -514,13 +514,13 @@ impl<T: Real, const L: usize, const S: usize> LandmarkFilter for ReferenceFilter
         &mut self,
         slot: usize,
         inputs: &NavSnapshot<T>,
-        p_ref: [T; 3],
         z: [T; 2],
+        h_ground: T,
     ) -> Result<(), FilterError> {
         if slot >= L || self.in_use[slot] {
             return Err(FilterError::BadSlot);
         }
-        if !(inputs.is_finite() && all_finite(&p_ref) && all_finite(&z)) {
+        if !(inputs.is_finite() && all_finite(&z) && h_ground.is_finite()) {
             return Err(FilterError::NonFinite);
         }
         let a = self.camera_to_ecef(inputs);
@@ -531,8 +531,13 @@ impl<T: Real, const L: usize, const S: usize> LandmarkFilter for ReferenceFilter
         if !(up_ray < T::ZERO) {
             return Err(FilterError::NotPositive);
         }
-        // Ray parameter of p_ref: P = S + t ray.
-        let t = up.dot(Vec3::from_array(p_ref) - Vec3::from_array(inputs.r_e)) / up_ray;
+        // Ray parameter of the reference the runtime builds from this sighting
+        // (`ray_terrain_intersection`): P = S + t ray meets the terrain plane at h_ground.
+        let t = (h_ground - inputs.h) / up_ray;
+        if !(t > T::ZERO) {
+            // Camera at or below the terrain: the ray never meets it in front of the camera.
+            return Err(FilterError::NotPositive);
+        }
         // G = I - ray up^T / (up . ray): moves a camera displacement along the ray onto the plane.
         let mut g = Mat3::identity();
         for r in 0..3 {
@@ -789,7 +794,7 @@ mod tests {
             cam + ray.scale(t)
         };
         let p_ref = intersect(Vec3::from_array(s.r_e)).to_array();
-        f.init_landmark_map_building(0, &s, p_ref, z).unwrap();
+        f.init_landmark_map_building(0, &s, z, s.h - 300.0).unwrap();
         // Oracle: a camera error of 1 m east moves the intersection by ...
         let shifted = intersect(Vec3::from_array(s.r_e) + c1.col(0));
         let expected = shifted - Vec3::from_array(p_ref);
@@ -800,9 +805,85 @@ mod tests {
             assert!((got - expected.to_array()[r]).abs() < 1e-9, "{r}: {got}");
         }
         assert_eq!(
-            f.init_landmark_map_building(0, &s, p_ref, z),
+            f.init_landmark_map_building(0, &s, z, s.h - 300.0),
             Err(FilterError::BadSlot)
         );
+        // Terrain above the camera: refused, nothing changes.
+        let before = f.clone();
+        assert_eq!(
+            f.init_landmark_map_building(1, &s, z, s.h + 10.0),
+            Err(FilterError::NotPositive)
+        );
+        assert_eq!(f, before);
+    }
+
+    /// The whole initial covariance of a built slot equals the first-order propagation of
+    /// the position, image-point and terrain-height uncertainties through the runtime's own
+    /// reference computation, `ray_terrain_intersection`, differentiated by central
+    /// differences (independent of the filter's analytic G matrix).
+    #[test]
+    fn map_building_covariance_matches_differences_of_the_runtime_reference() {
+        use crate::landmarks::ray_terrain_intersection;
+        let cfg = config();
+        let mut f = Ref3::new(cfg).unwrap();
+        let s = snapshot();
+        let (z, h_ground) = ([0.05, -0.08], 512.0);
+        f.init_landmark_map_building(2, &s, z, h_ground).unwrap();
+        let reference = |pose: &NavSnapshot<f64>, z: [f64; 2], hg: f64| {
+            Vec3::from_array(ray_terrain_intersection(pose, &cfg.camera_to_body, z, hg).unwrap())
+        };
+        let c1 = rotation_enu_to_ecef(s.lat, s.lon);
+        // Columns of the Jacobian: d(reference)/d(source), one per uncertain source, scaled
+        // by that source's standard deviation.
+        let mut columns: Vec<Vec3<f64>> = Vec::new();
+        let step = 1e-3;
+        for k in 0..3 {
+            // A position error moves the camera along ENU axis k; the height moves with it.
+            let shift = |sign: f64| {
+                let mut p = s;
+                let d = c1.col(k).scale(sign * step);
+                p.r_e = (Vec3::from_array(s.r_e) + d).to_array();
+                if k == 2 {
+                    p.h += sign * step;
+                }
+                reference(&p, z, h_ground)
+            };
+            let d = (shift(1.0) - shift(-1.0)).scale(1.0 / (2.0 * step));
+            columns.push(d.scale(cfg.initial_position_sigma));
+        }
+        for k in 0..2 {
+            let (mut zp, mut zm) = (z, z);
+            zp[k] += 1e-6;
+            zm[k] -= 1e-6;
+            let d = (reference(&s, zp, h_ground) - reference(&s, zm, h_ground)).scale(1.0 / 2e-6);
+            columns.push(d.scale(cfg.image_sigma));
+        }
+        let dh = (reference(&s, z, h_ground + step) - reference(&s, z, h_ground - step))
+            .scale(1.0 / (2.0 * step));
+        columns.push(dh.scale(cfg.terrain_sigma));
+        let b = BASE_STATES + 3 * 2;
+        for r in 0..3 {
+            for c in 0..3 {
+                let expected: f64 = columns
+                    .iter()
+                    .map(|col| col.to_array()[r] * col.to_array()[c])
+                    .sum();
+                let got = f.covariance(b + r, b + c).unwrap();
+                assert!(
+                    (got - expected).abs() < 1e-6 * expected.abs().max(1.0),
+                    "P[{r}][{c}]: {got} vs {expected}"
+                );
+            }
+            // Cross-covariance with the position errors: only the position columns.
+            for k in 0..3 {
+                let expected = columns[k].to_array()[r] * cfg.initial_position_sigma;
+                let got = f.covariance(b + r, k).unwrap();
+                assert!(
+                    (got - expected).abs() < 1e-6,
+                    "P[{r}][dr{k}]: {got} vs {expected}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -493,7 +493,11 @@ fn nan_inputs_leave_the_filter_bit_for_bit_unchanged() {
     assert_eq!(f.update_landmark(0, &bad, p_ref, [0.0, 0.0]), Err(e));
     assert_eq!(f.update_landmark(0, &good, [nan; 3], [0.0, 0.0]), Err(e));
     assert_eq!(
-        f.init_landmark_map_building(1, &good, p_ref, [nan, 0.0]),
+        f.init_landmark_map_building(1, &good, [nan, 0.0], 500.0),
+        Err(e)
+    );
+    assert_eq!(
+        f.init_landmark_map_building(1, &good, [0.0, 0.0], nan),
         Err(e)
     );
     assert_eq!(f.init_landmark_map_based(1, nan), Err(e));
