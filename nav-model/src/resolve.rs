@@ -688,10 +688,6 @@ impl<'a> Resolver<'a> {
         } else {
             vec![]
         };
-        let shape_of_name = |n: &str, shapes: &HashMap<String, Shape>, me: &Self| {
-            shapes.get(n).copied().or_else(|| me.shapes.get(n).copied())
-        };
-
         // States.
         struct GroupDraft {
             name: String,
@@ -730,49 +726,24 @@ impl<'a> Resolver<'a> {
             let dyn_text = st.dynamics.clone();
             let user_dyn = match &dyn_text {
                 Some(t) => {
-                    let Some(e) = self.parse_expr(t, 0) else {
+                    let Some((e, s)) = self.checked_expr(t, &scope, &shapes) else {
                         continue;
                     };
-                    let vis = |n: &str| {
-                        scope.contains_key(n) || shape_of_name(n, &shapes, self).is_some()
-                    };
-                    let cands = || {
-                        scope
-                            .keys()
-                            .cloned()
-                            .chain(shapes.keys().cloned())
-                            .collect::<Vec<_>>()
-                    };
-                    let unknown = unknown_symbols(&e, t, 0, &vis, &cands);
-                    if !unknown.is_empty() {
-                        unknown.into_iter().for_each(|d| self.diags.push(d));
+                    if s != shape {
+                        self.diags.push(
+                            Diagnostic::new(
+                                "model::shape",
+                                format!(
+                                    "dynamics of `{}` is a {s}, but the state is a {shape}",
+                                    st.name
+                                ),
+                            )
+                            .at(t.loc())
+                            .help("the time derivative has the shape of its state"),
+                        );
                         continue;
                     }
-                    let lookup = |n: &str| shape_of_name(n, &shapes, self);
-                    if uses_failed(&e, &lookup) {
-                        continue;
-                    }
-                    match e.shape(&lookup) {
-                        Ok(s) if s == shape => Some(e),
-                        Ok(s) => {
-                            self.diags.push(
-                                Diagnostic::new(
-                                    "model::shape",
-                                    format!(
-                                        "dynamics of `{}` is a {s}, but the state is a {shape}",
-                                        st.name
-                                    ),
-                                )
-                                .at(t.loc())
-                                .help("the time derivative has the shape of its state"),
-                            );
-                            continue;
-                        }
-                        Err(e2) => {
-                            self.push_expr_error(t, 0, &e2, "model::shape");
-                            continue;
-                        }
-                    }
+                    Some(e)
                 }
                 None => None,
             };
@@ -913,39 +884,9 @@ impl<'a> Resolver<'a> {
             let mut h = vec![];
             let mut ok = true;
             for t in &m.h {
-                let Some(e) = self.parse_expr(t, 0) else {
-                    ok = false;
-                    continue;
-                };
-                let vis = |n: &str| {
-                    mscope.contains_key(n) || mshapes.contains_key(n) || self.shapes.contains_key(n)
-                };
-                let cands = || {
-                    mscope
-                        .keys()
-                        .cloned()
-                        .chain(mshapes.keys().cloned())
-                        .collect::<Vec<_>>()
-                };
-                let unknown = unknown_symbols(&e, t, 0, &vis, &cands);
-                if !unknown.is_empty() {
-                    unknown.into_iter().for_each(|d| self.diags.push(d));
-                    ok = false;
-                    continue;
-                }
-                let lookup = |n: &str| {
-                    mshapes
-                        .get(n)
-                        .copied()
-                        .or_else(|| self.shapes.get(n).copied())
-                };
-                if uses_failed(&e, &lookup) {
-                    ok = false;
-                    continue;
-                }
-                match e.shape(&lookup) {
-                    Ok(Shape::Scalar) => h.push(e),
-                    Ok(s) => {
+                match self.checked_expr(t, &mscope, &mshapes) {
+                    Some((e, Shape::Scalar)) => h.push(e),
+                    Some((_, s)) => {
                         ok = false;
                         self.diags.push(
                             Diagnostic::new("model::shape", format!("a measurement component must be a scalar, this is a {s}"))
@@ -953,10 +894,7 @@ impl<'a> Resolver<'a> {
                                 .help("list one scalar expression per component, e.g. h: [\"q[0] / q[2]\", \"q[1] / q[2]\"]"),
                         )
                     }
-                    Err(e2) => {
-                        ok = false;
-                        self.push_expr_error(t, 0, &e2, "model::shape");
-                    }
+                    None => ok = false,
                 }
             }
             if !ok {
@@ -1099,48 +1037,31 @@ impl<'a> Resolver<'a> {
                     ),
                 }
             }
-            if let Some(e) = self.parse_expr(&init.position, 0) {
-                let vis = |n: &str| {
-                    iscope.contains_key(n) || ishapes.contains_key(n) || self.shapes.contains_key(n)
-                };
-                let cands = || {
-                    iscope
-                        .keys()
-                        .cloned()
-                        .chain(ishapes.keys().cloned())
-                        .collect::<Vec<_>>()
-                };
-                let unknown = unknown_symbols(&e, &init.position, 0, &vis, &cands);
-                if !unknown.is_empty() {
-                    unknown.into_iter().for_each(|d| self.diags.push(d));
-                } else {
-                    let lookup = |n: &str| {
-                        ishapes
-                            .get(n)
-                            .copied()
-                            .or_else(|| self.shapes.get(n).copied())
-                    };
-                    if !uses_failed(&e, &lookup) {
-                        match e.shape(&lookup) {
-                            Ok(Shape::Vector) if states_per_slot_of(block) == 3 => {
-                                init_draft = Some(SlotInitInfo { inputs, definitions: defs, position: e, noise });
-                            }
-                            Ok(Shape::Vector) => self.diags.push(
-                                Diagnostic::new(
-                                    "model::init-states",
-                                    "`init.position` gives 3 values but the slot does not have 3 states",
-                                )
-                                .at(init.position.loc())
-                                .help("a slot initialised from a position has one 3-vector state group"),
-                            ),
-                            Ok(other) => self.diags.push(
-                                Diagnostic::new("model::shape", format!("`init.position` is a {other}, not a 3-vector"))
-                                    .at(init.position.loc()),
-                            ),
-                            Err(e2) => self.push_expr_error(&init.position, 0, &e2, "model::shape"),
-                        }
-                    }
+            match self.checked_expr(&init.position, &iscope, &ishapes) {
+                Some((e, Shape::Vector)) if states_per_slot_of(block) == 3 => {
+                    init_draft = Some(SlotInitInfo {
+                        inputs,
+                        definitions: defs,
+                        position: e,
+                        noise,
+                    });
                 }
+                Some((_, Shape::Vector)) => self.diags.push(
+                    Diagnostic::new(
+                        "model::init-states",
+                        "`init.position` gives 3 values but the slot does not have 3 states",
+                    )
+                    .at(init.position.loc())
+                    .help("a slot initialised from a position has one 3-vector state group"),
+                ),
+                Some((_, other)) => self.diags.push(
+                    Diagnostic::new(
+                        "model::shape",
+                        format!("`init.position` is a {other}, not a 3-vector"),
+                    )
+                    .at(init.position.loc()),
+                ),
+                None => {}
             }
         }
         if !self.diags.is_empty() {
@@ -1305,6 +1226,49 @@ impl<'a> Resolver<'a> {
         }
         // Definitions/truth names of a slot block must not collide with globals (checked by
         // order_and_shape against `scope`).
+    }
+
+    /// Parse and check one expression of a block: every symbol visible in `scope` / `shapes`
+    /// (or the globals), none a definition that already failed, and a shape. Every problem is
+    /// reported; `None` means it was (or, for a failed dependency, already had been).
+    fn checked_expr(
+        &mut self,
+        text: &Text,
+        scope: &BTreeMap<String, Decl>,
+        shapes: &HashMap<String, Shape>,
+    ) -> Option<(Expr, Shape)> {
+        let e = self.parse_expr(text, 0)?;
+        let vis = |n: &str| {
+            scope.contains_key(n) || shapes.contains_key(n) || self.shapes.contains_key(n)
+        };
+        let cands = || {
+            scope
+                .keys()
+                .cloned()
+                .chain(shapes.keys().cloned())
+                .collect::<Vec<_>>()
+        };
+        let unknown = unknown_symbols(&e, text, 0, &vis, &cands);
+        if !unknown.is_empty() {
+            unknown.into_iter().for_each(|d| self.diags.push(d));
+            return None;
+        }
+        let lookup = |n: &str| {
+            shapes
+                .get(n)
+                .copied()
+                .or_else(|| self.shapes.get(n).copied())
+        };
+        if uses_failed(&e, &lookup) {
+            return None;
+        }
+        match e.shape(&lookup) {
+            Ok(s) => Some((e, s)),
+            Err(err) => {
+                self.push_expr_error(text, 0, &err, "model::shape");
+                None
+            }
+        }
     }
 
     /// The scope of a measurement or a slot initialisation: the block's scope plus its own
