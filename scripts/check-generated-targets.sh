@@ -19,17 +19,18 @@
 #      the generated README).
 #
 # The filter's own .text comes from `llvm-nm --size-sort -S`: on the linked no-panic binary for
-# cortex-m7 (symbols under `no_panic_check::filter::`, after LTO), and on the release rlib of the
+# cortex-m7 (symbols under `no_panic_check::filter::` and the `nav_runtime::packed::` kernels the
+# compact form instantiates, after LTO), and on the release rlib of the
 # generated crate for cortex-m3 / cortex-m0 (every function of the crate's object code, no LTO).
 # "whole image" is .vector_table + .text + .rodata + .data of the linked binary (cortex-m7 only;
 # the rlib has no image, shown as "-"). Budgets: 128 KiB for cortex-m7, 48 KiB for cortex-m0
-# (from issue 4). They are reported as MET or MISSED; a miss does not fail the script, since
-# the fully unrolled generator misses them today and the point is to report the real figures.
+# (from issue 4). They are reported as MET or MISSED; a miss does not fail the script (the
+# point is to report the real figures; the Cortex-M target profiles use the compact form,
+# which meets them).
 #
-# Time: under ~8 minutes on 2 cores is the aim. cortex-m7 uses models/tactical.ron as it is
-# (8 landmark slots, 45 states); cortex-m3 and cortex-m0 use a copy of it with `repeat: 2`
-# landmark slots (27 states), written to the work dir, because three thumb builds of the full
-# 3.6 MB crate take too long. Set NAVSYNTH_SMALL_SLOTS=8 to build them from the full model.
+# Time: about 2 minutes on 2 cores with the compact form. Every target uses
+# models/tactical.ron as it is (8 landmark slots, 45 states); NAVSYNTH_SMALL_SLOTS=k builds
+# cortex-m3 and cortex-m0 from a copy with k landmark slots instead (written to the work dir).
 #
 # Needs: rustup targets thumbv6m-none-eabi thumbv7m-none-eabi thumbv7em-none-eabihf and the
 # llvm-tools component (.ci/run installs them). Honours CARGO_TARGET_DIR (default: target/);
@@ -43,7 +44,7 @@ cd "$root"
 target_dir=${CARGO_TARGET_DIR:-$root/target}
 export CARGO_TARGET_DIR=$target_dir
 work=$target_dir/generated-targets
-small_slots=${NAVSYNTH_SMALL_SLOTS:-2}
+small_slots=${NAVSYNTH_SMALL_SLOTS:-8}
 host=$(rustc -vV | sed -n 's/^host: //p')
 tools=$(rustc --print sysroot)/lib/rustlib/$host/bin
 llvm_size=$tools/llvm-size
@@ -167,16 +168,23 @@ fi
 echo "   failed to link on the trap symbol, as it must"
 
 # Every entry point must be in the image (else the proof covered less than it claims).
+# A compact filter's per-slot methods are one-line wrappers that LTO inlines into the slot
+# dispatchers; the function they share must be there instead.
 symbols=$("$llvm_nm" -C "$elf")
+per_slot="update_landmark_1 update_landmark_8"
+if grep -q "fn update_landmark_rolled" "$work/tactical-cortex-m7/src/lib.rs"; then
+    per_slot="update_landmark_rolled init_landmark_map_building_rolled"
+fi
 for f in predict update_pseudorange update_pseudorange_innovation update_pseudorange_rate \
     update_pseudorange_rate_innovation update_landmark init_landmark_map_building \
-    init_landmark_map_based drop_landmark update_landmark_1 update_landmark_8; do
+    init_landmark_map_based drop_landmark $per_slot; do
     if ! grep -q "no_panic_check::filter::Filter::$f::" <<<"$symbols"; then
         echo "no-panic-check: Filter::$f is not in the linked image" >&2
         exit 1
     fi
 done
-filter_text[cortex-m7]=$(text_of "$elf" "no_panic_check::filter::")
+# The filter's own code: its methods plus the nav_runtime::packed kernels they instantiate.
+filter_text[cortex-m7]=$(text_of "$elf" "no_panic_check::filter::|nav_runtime::packed::")
 libm_text[cortex-m7]=$(text_of "$elf" "libm::")
 image[cortex-m7]=$("$llvm_size" -A "$elf" |
     awk '$1 == ".vector_table" || $1 == ".text" || $1 == ".rodata" || $1 == ".data" { s += $2 } END { print s + 0 }')

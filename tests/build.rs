@@ -2,12 +2,14 @@
 //! through `nav_codegen::Builder` (which also proves the Builder works from a build.rs).
 //!
 //! Generated, one `filter.rs` per subdirectory of `OUT_DIR`:
-//! - `tactical_host` (f64) and `tactical_cortex_m4f` (f32): models/tactical.ron as shipped,
-//!   8 landmark slots, 45 states;
+//! - `tactical_host` (f64, unrolled), `tactical_host_compact` (f64, compact form) and
+//!   `tactical_cortex_m4f` (f32, compact form): models/tactical.ron as shipped, 8 landmark
+//!   slots, 45 states;
 //! - `navigation_host`, `navigation_cortex_m4f`, `mems_host`, `mems_cortex_m4f`: the
 //!   navigation and mems models with their landmark block repeated 2 times instead of 8
-//!   (27 states). Why: each 45-state crate is ~3.6 MB of straight-line code and about a minute
-//!   of release compile on 2 cores; six of them would blow this crate's ~6 min build budget.
+//!   (27 states). Why: each unrolled 45-state host crate is ~3.6 MB of straight-line code and
+//!   about a minute of release compile on 2 cores; more of them would blow this crate's build
+//!   budget.
 //!   The f32-vs-f64 test is about the numerical behaviour of each INS class's noise figures,
 //!   which the number of identical landmark slots does not change.
 
@@ -31,7 +33,7 @@ fn run() -> Result<(), String> {
     let models = manifest.join("..").join("models");
     println!("cargo:rerun-if-changed=build.rs");
 
-    for target in ["host", "cortex-m4f"] {
+    for target in ["host", "host-compact", "cortex-m4f"] {
         generate(&models.join("tactical.ron"), target, &out, "tactical")?;
     }
     for class in ["navigation", "mems"] {

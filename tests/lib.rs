@@ -52,8 +52,12 @@ pub mod generated {
     pub mod tactical_host {
         include!(concat!(env!("OUT_DIR"), "/tactical_host/filter.rs"));
     }
-    /// models/tactical.ron (8 landmark slots, 45 states) for `cortex-m4f`: f32, compiled for
-    /// the host.
+    /// models/tactical.ron (8 landmark slots, 45 states) for `host-compact`: f64, compact form.
+    pub mod tactical_host_compact {
+        include!(concat!(env!("OUT_DIR"), "/tactical_host_compact/filter.rs"));
+    }
+    /// models/tactical.ron (8 landmark slots, 45 states) for `cortex-m4f`: f32, compact form,
+    /// compiled for the host.
     pub mod tactical_cortex_m4f {
         include!(concat!(env!("OUT_DIR"), "/tactical_cortex_m4f/filter.rs"));
     }

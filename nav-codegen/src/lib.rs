@@ -115,6 +115,14 @@ pub enum CodegenError {
         #[source]
         source: std::io::Error,
     },
+    /// The target asks for the compact form and the model has none.
+    #[error("target `{target}` asks for the compact form (`unroll: Compact`), which this model cannot have: {reason}")]
+    CompactUnavailable {
+        /// The target.
+        target: String,
+        /// Why.
+        reason: String,
+    },
     /// A bug in the generator.
     #[error("internal code-generation error: {message}")]
     Internal {
@@ -363,7 +371,14 @@ fn readme(
         np * bytes
     );
     let _ = writeln!(r, "- traits implemented: {}\n", source.traits.join(", "));
+    let _ = writeln!(r, "{}\n", crate_gen::code_form(source.stats.compact));
     let _ = writeln!(r, "## Operations per call\n");
+    if source.stats.compact {
+        let _ = writeln!(
+            r,
+            "Straight-line arithmetic of each method; the covariance loops come on top (about n^2 / 2 multiply-adds per scalar update and nnz(Phi) x n for predict).\n"
+        );
+    }
     let _ = writeln!(
         r,
         "| function | arithmetic operations | fused multiply-adds |"

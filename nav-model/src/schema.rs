@@ -408,7 +408,7 @@ pub struct TargetFile {
     pub flash_kib: u32,
     /// RAM available to the filter, KiB.
     pub ram_kib: u32,
-    /// Code shape: unroll everything, or loop over identical landmark slots.
+    /// Code shape: everything unrolled (fastest), or the compact form (smallest).
     pub unroll: Unroll,
 }
 
@@ -435,8 +435,11 @@ pub enum Fpu {
 /// Unroll policy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Unroll {
-    /// Straight-line code for every slot: fastest, largest.
+    /// Straight-line code over every structural nonzero of P, for every slot: fastest,
+    /// largest (flash grows with `n^2` times the number of measurement kinds and slots).
     Full,
-    /// One loop body shared by identical slots: for small flash.
-    RollSlots,
+    /// The model-specific arithmetic (Phi, Qd, H, the initialisation Jacobian) stays
+    /// straight-line; the covariance algebra runs as loops (`nav_runtime::packed`) over the
+    /// full packed triangle, and identical landmark slots share one function: for small flash.
+    Compact,
 }

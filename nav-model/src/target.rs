@@ -40,6 +40,10 @@ pub struct Target {
 const BUILTIN: &[(&str, &str)] = &[
     ("host.ron", include_str!("../../models/targets/host.ron")),
     (
+        "host-compact.ron",
+        include_str!("../../models/targets/host-compact.ron"),
+    ),
+    (
         "cortex-m0.ron",
         include_str!("../../models/targets/cortex-m0.ron"),
     ),
@@ -65,7 +69,13 @@ pub fn builtin_targets() -> Vec<Target> {
             parse_target(&format!("models/targets/{name}"), Path::new(name), text).ok()
         })
         .collect();
-    v.sort_by_key(|t| (t.name == "host", t.clock_mhz as u64));
+    v.sort_by_key(|t| {
+        (
+            t.name.starts_with("host"),
+            t.clock_mhz as u64,
+            t.name.clone(),
+        )
+    });
     v
 }
 

@@ -21,6 +21,7 @@
 // Matrix algebra indexes rows and columns by number, as the equations do.
 #![allow(clippy::needless_range_loop)]
 
+pub mod compact;
 pub mod derive;
 pub mod diff;
 pub mod graph;

@@ -531,6 +531,8 @@ pub fn synthesize(model: &Model, opts: &SynthOptions) -> Result<Synthesis, Synth
         }
     }
 
+    let compact = crate::compact::compact(&mut d, model, &phi, &qd, &step_vars)
+        .map_err(|e| format!("{}: {}", e.message, e.help));
     let structure = Structure {
         f: f_pat,
         phi: phi_pat,
@@ -545,6 +547,7 @@ pub fn synthesize(model: &Model, opts: &SynthOptions) -> Result<Synthesis, Synth
         n,
         structure,
         functions,
+        compact,
     })
 }
 

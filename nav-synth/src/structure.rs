@@ -19,6 +19,14 @@ impl Pattern {
             bits: vec![false; rows * cols],
         }
     }
+    /// Every entry (a dense n x n matrix).
+    pub fn full(n: usize) -> Self {
+        Self {
+            rows: n,
+            cols: n,
+            bits: vec![true; n * n],
+        }
+    }
     /// The identity pattern.
     pub fn identity(n: usize) -> Self {
         let mut p = Self::empty(n, n);

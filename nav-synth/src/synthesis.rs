@@ -15,6 +15,8 @@ pub struct Synthesis {
     pub structure: Structure,
     /// One straight-line program per filter function.
     pub functions: Vec<FilterFunction>,
+    /// The compact (looped) form, or why the model has none.
+    pub compact: Result<crate::compact::Compact, String>,
 }
 
 /// Sparsity of the derived matrices.

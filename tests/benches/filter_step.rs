@@ -28,6 +28,7 @@ use nav_model::expr::Value;
 use nav_synth::derive::derive;
 use nav_synth::SynthOptions;
 use navsynth_tests::generated::tactical_host as gen;
+use navsynth_tests::generated::tactical_host_compact as compact;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -198,6 +199,54 @@ fn generated_cycle(s: &Scenario, f: &mut gen::Filter) {
     }
     for (k, p) in s.landmarks.iter().enumerate() {
         let _ = f.update_landmark(k, &s.inputs, &gen::LandmarkInputs { p: *p }, s.z_lm[k]);
+    }
+}
+
+// ---- the generated filter, compact form (host-compact) ------------------------------------
+
+fn compact_inputs(i: &gen::Inputs) -> compact::Inputs {
+    compact::Inputs {
+        lat: i.lat,
+        lon: i.lon,
+        h: i.h,
+        v_n: i.v_n,
+        c_bn: i.c_bn,
+        f_b: i.f_b,
+        w_b: i.w_b,
+        r_e: i.r_e,
+        clk: i.clk,
+        clkd: i.clkd,
+    }
+}
+
+/// The compact filter in the state of the scenario's unrolled one (tactical's P pattern is
+/// full, so both store the same packed triangle in the same order).
+fn compact_filter(f: &gen::Filter) -> compact::Filter {
+    assert_eq!(gen::N_COV, compact::N_COV);
+    compact::Filter::from_parts(*f.error_state(), *f.packed_covariance())
+}
+
+fn compact_cycle(s: &Scenario, inputs: &compact::Inputs, f: &mut compact::Filter) {
+    let _ = f.predict(inputs, DT);
+    for (k, sat) in s.satellites.iter().enumerate() {
+        let _ = f.update_pseudorange(
+            inputs,
+            &compact::PseudorangeInputs { r_sat: sat.r_sat },
+            [s.z_pr[k]],
+        );
+    }
+    for (k, sat) in s.satellites.iter().enumerate() {
+        let _ = f.update_pseudorange_rate(
+            inputs,
+            &compact::PseudorangeRateInputs {
+                r_sat: sat.r_sat,
+                v_sat: sat.v_sat,
+            },
+            [s.z_prr[k]],
+        );
+    }
+    for (k, p) in s.landmarks.iter().enumerate() {
+        let _ = f.update_landmark(k, inputs, &compact::LandmarkInputs { p: *p }, s.z_lm[k]);
     }
 }
 
@@ -571,6 +620,15 @@ fn benches(c: &mut Criterion, s: &Scenario) {
             batch,
         )
     });
+    let ci = compact_inputs(&s.inputs);
+    let cf = compact_filter(&s.filter);
+    g.bench_function("compact", |b| {
+        b.iter_batched_ref(
+            || cf.clone(),
+            |f| compact_cycle(black_box(s), &ci, f),
+            batch,
+        )
+    });
     g.bench_function("nalgebra", |b| {
         b.iter_batched_ref(|| na.clone(), |e| nalgebra_cycle(s, &nrows, e), batch)
     });
@@ -656,7 +714,7 @@ fn print_summary(s: &Scenario) {
         "{:<20} {:>12} {:>12} {:>12} {:>10} {:>10}",
         "call", "generated", "nalgebra", "faer", "x nalgebra", "x faer"
     );
-    for (name, g, n, f) in rows {
+    for &(name, g, n, f) in &rows {
         println!(
             "{name:<20} {:>10.2}us {:>10.2}us {:>10.2}us {:>10.1} {:>10.1}",
             g.as_secs_f64() * 1e6,
@@ -666,6 +724,29 @@ fn print_summary(s: &Scenario) {
             f.as_secs_f64() / g.as_secs_f64()
         );
     }
+    let ci = compact_inputs(&s.inputs);
+    let cf = compact_filter(&s.filter);
+    let compact_predict = time_per_call(&cf, reps, |f| {
+        let _ = f.predict(&ci, DT);
+    });
+    let compact_landmark = time_per_call(&cf, reps, |f| {
+        let _ = f.update_landmark(
+            0,
+            &ci,
+            &compact::LandmarkInputs { p: s.landmarks[0] },
+            s.z_lm[0],
+        );
+    });
+    let compact = time_per_call(&cf, reps, |f| compact_cycle(s, &ci, f));
+    let (na_cycle, fa_cycle) = (rows[3].2, rows[3].3);
+    println!(
+        "compact form (host-compact): predict {:.2}us, update_landmark {:.2}us, cycle_10hz {:.2}us = {:.1}x nalgebra, {:.1}x faer",
+        compact_predict.as_secs_f64() * 1e6,
+        compact_landmark.as_secs_f64() * 1e6,
+        compact.as_secs_f64() * 1e6,
+        na_cycle.as_secs_f64() / compact.as_secs_f64(),
+        fa_cycle.as_secs_f64() / compact.as_secs_f64()
+    );
     println!("targets per 10 Hz cycle: >= 10x nalgebra, >= 4x faer");
     let bytes = |real: usize| (gen::N_STATES + gen::N_COV) * real;
     println!(
