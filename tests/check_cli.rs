@@ -75,3 +75,69 @@ fn check_stats_prints_the_three_cycle_figures() {
         );
     }
 }
+
+/// `navsynth simulate` flies the demo scenario with the built-in tactical filter, prints the
+/// summary (truth-compared error figures) and writes the samples; a model without a built-in
+/// filter and a missing scenario are clear errors.
+#[test]
+fn simulate_flies_the_demo_and_reports_errors_cleanly() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out_dir = dir.path().join("sim");
+    let out_arg = out_dir.to_string_lossy().into_owned();
+    let out = navsynth(&[
+        "simulate",
+        "--model",
+        "models/tactical.ron",
+        "--scenario",
+        "scenarios/tactical-demo.ron",
+        "--out",
+        &out_arg,
+    ]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    for needle in [
+        "final horizontal error (m)",
+        "error at 10 km (% of distance)",
+        "GNSS epochs",
+    ] {
+        assert!(out.stdout.contains(needle), "{needle}: {}", out.stdout);
+    }
+    let csv = std::fs::read_to_string(out_dir.join("samples.csv")).expect("samples.csv");
+    assert!(csv.lines().count() > 2900, "one line per 10 Hz step");
+
+    let other = dir.path().join("other.ron");
+    let text = std::fs::read_to_string(navsynth_tests::repo_root().join("models/tactical.ron"))
+        .expect("model")
+        .replace("name: \"tactical\"", "name: \"my-uav\"")
+        .replace(
+            "\"blocks/",
+            &format!(
+                "\"{}/",
+                navsynth_tests::repo_root().join("models/blocks").display()
+            ),
+        );
+    std::fs::write(&other, text).expect("write");
+    let other_arg = other.to_string_lossy().into_owned();
+    let out = navsynth(&[
+        "simulate",
+        "--model",
+        &other_arg,
+        "--scenario",
+        "scenarios/tactical-demo.ron",
+    ]);
+    assert_eq!(out.code, 1, "{}", out.stdout);
+    assert!(
+        out.stderr.contains("no filter built into the simulator"),
+        "{}",
+        out.stderr
+    );
+
+    let out = navsynth(&[
+        "simulate",
+        "--model",
+        "models/tactical.ron",
+        "--scenario",
+        "scenarios/none.ron",
+    ]);
+    assert_eq!(out.code, 1);
+    assert!(out.stderr.contains("scenarios/none.ron"), "{}", out.stderr);
+}

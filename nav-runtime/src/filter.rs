@@ -103,7 +103,8 @@ pub trait GnssFilter: ErrorStateFilter {
         v_sat: [Self::Real; 3],
         innovation: Self::Real,
     ) -> Result<Outcome<Self::Real, 1>, FilterError>;
-    /// Estimated receiver clock error states: (range error m, range-rate error m/s).
+    /// Estimated receiver clock error states: (range error m, range-rate error m/s), computed
+    /// − true like every error state (the closed loop subtracts them from the nominal clock).
     fn clock_errors(&self) -> (Self::Real, Self::Real);
     /// Zero the clock error states after moving them into the nominal clock terms.
     fn reset_clock_errors(&mut self);

@@ -18,6 +18,7 @@ pub mod gnss;
 pub mod ins;
 pub mod integrity;
 pub mod landmarks;
+pub mod navigator;
 pub mod packed;
 pub mod quat;
 #[cfg(any(test, feature = "testing"))]

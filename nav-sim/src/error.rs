@@ -46,4 +46,7 @@ pub enum SimError {
     /// positive definite, ...).
     #[error("metrics: {0}")]
     Metrics(String),
+    /// The navigation loop (nav-runtime's navigator) failed.
+    #[error("navigation: {0}")]
+    Navigation(String),
 }

@@ -15,7 +15,9 @@
 
 pub mod altimeter;
 pub mod camera;
+pub mod closed_loop;
 pub mod error;
+pub mod filters;
 pub mod gnss;
 pub mod imu;
 pub mod metrics;

@@ -288,21 +288,21 @@ struct Scene {
     lever_b: Vec3,
 }
 
-/// True pseudorange `|r_sat - r_true| + clk + d_clk`, with the true position on the ellipsoid.
+/// True pseudorange `|r_sat - r_true| + clk - d_clk`, with the true position on the ellipsoid.
 fn physical_pseudorange(scene: &Scene, x: &[f64; 21]) -> [f64; 1] {
     let t = true_ins(&scene.op, x);
     let r_true = geodetic_to_ecef(t.lat, t.lon, scene.op.h);
-    [norm(sub(scene.r_sat, r_true)) + scene.clk + x[D_CLK]]
+    [norm(sub(scene.r_sat, r_true)) + scene.clk - x[D_CLK]]
 }
 
-/// True pseudorange rate `(v_sat - v_true_ecef) . u_true + clkd + d_clkd`.
+/// True pseudorange rate `(v_sat - v_true_ecef) . u_true + clkd - d_clkd`.
 fn physical_pseudorange_rate(scene: &Scene, x: &[f64; 21]) -> [f64; 1] {
     let t = true_ins(&scene.op, x);
     let r_true = geodetic_to_ecef(t.lat, t.lon, scene.op.h);
     let los = sub(scene.r_sat, r_true);
     let u = scale(1.0 / norm(los), los);
     let v_true_ecef = mv(&local_level_axes(t.lat, t.lon), t.v);
-    [dot(sub(scene.v_sat, v_true_ecef), u) + scene.clkd + x[D_CLKD]]
+    [dot(sub(scene.v_sat, v_true_ecef), u) + scene.clkd - x[D_CLKD]]
 }
 
 /// True normalised image point of the landmark: the collinearity equation solved for `P'`.

@@ -8,6 +8,7 @@
 //! navsynth check --model models/tactical.ron
 //! navsynth targets
 //! navsynth generate --model models/tactical.ron --target cortex-m7
+//! navsynth simulate --model models/tactical.ron --scenario scenarios/tactical-demo.ron
 //! ```
 #![forbid(unsafe_code)]
 
@@ -57,6 +58,23 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Fly a scenario with the model's generated filter (closed loop: strapdown INS, GNSS,
+    /// landmarks, integrity) and compare it with the truth.
+    Simulate {
+        /// Model file: one of the shipped class profiles (models/navigation.ron,
+        /// models/tactical.ron, models/mems.ron), whose filters are built in.
+        #[arg(long)]
+        model: PathBuf,
+        /// Scenario file (e.g. scenarios/tactical-demo.ron).
+        #[arg(long)]
+        scenario: PathBuf,
+        /// Noise seed of the run (default: the scenario's seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Directory for `samples.csv` (default: none written).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 /// Output streams and terminal capabilities for one run.
@@ -85,7 +103,90 @@ pub fn run(args: impl IntoIterator<Item = impl Into<OsString> + Clone>, io: &mut
             0
         }
         Command::Generate { model, target, out } => generate(&model, &target, out, io),
+        Command::Simulate {
+            model,
+            scenario,
+            seed,
+            out,
+        } => simulate(&model, &scenario, seed, out, io),
     }
+}
+
+fn simulate(
+    model_path: &Path,
+    scenario_path: &Path,
+    seed: Option<u64>,
+    out: Option<PathBuf>,
+    io: &mut Io<'_>,
+) -> i32 {
+    use nav_sim::closed_loop::{run as fly, FilterClass};
+    let model = match nav_model::load_model(model_path) {
+        Ok(m) => m,
+        Err(diags) => {
+            let _ = write!(io.err, "{}", diags.render(io.color));
+            return 1;
+        }
+    };
+    let Some(class) = FilterClass::from_model_name(&model.name) else {
+        let _ = writeln!(
+            io.err,
+            "error: model `{}` has no filter built into the simulator; the built-in ones are `navigation`, `tactical` and `mems` (models/*.ron); add another model to nav-sim/build.rs to simulate it",
+            model.name
+        );
+        return 1;
+    };
+    let names: Vec<&str> = model.states.iter().map(|s| s.name.as_str()).collect();
+    if names != class.state_names() {
+        let _ = writeln!(
+            io.err,
+            "error: {} differs from the `{}` filter built into the simulator (its states changed); rebuild navsynth after editing a shipped model",
+            model_path.display(),
+            model.name
+        );
+        return 1;
+    }
+    let scenario = match nav_sim::Scenario::load(scenario_path) {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = writeln!(io.err, "error: {}: {e}", scenario_path.display());
+            return 1;
+        }
+    };
+    let profile = match nav_sim::SensorProfile::from_model(&model) {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = writeln!(io.err, "error: {e}");
+            return 1;
+        }
+    };
+    let seed = seed.unwrap_or(scenario.seed);
+    let started = std::time::Instant::now();
+    let result = match fly(class, &scenario, &profile, seed) {
+        Ok(r) => r,
+        Err(e) => {
+            let _ = writeln!(io.err, "error: simulation failed: {e}");
+            return 1;
+        }
+    };
+    let _ = writeln!(
+        io.out,
+        "simulated `{}` with model `{}` (seed {seed}) in {:.1} s\n",
+        scenario.name,
+        model.name,
+        started.elapsed().as_secs_f64()
+    );
+    let _ = write!(io.out, "{}", result.summary());
+    if let Some(dir) = out {
+        let path = dir.join("samples.csv");
+        if let Err(e) =
+            std::fs::create_dir_all(&dir).and_then(|()| std::fs::write(&path, result.csv()))
+        {
+            let _ = writeln!(io.err, "error: cannot write {}: {e}", path.display());
+            return 1;
+        }
+        let _ = writeln!(io.out, "\nwrote {}", path.display());
+    }
+    0
 }
 
 fn generate(model: &Path, target: &str, out: Option<PathBuf>, io: &mut Io<'_>) -> i32 {

@@ -236,10 +236,11 @@ pub fn frame_misorientation(op: &InsOperatingPoint) -> ([f64; 3], [f64; 3]) {
 
 /// Row of `H` (over the 21 INS and clock states) for the pseudorange
 /// `rho = |r_sat - r_true| + clk_true`, with `r_true = r_e - C1 [x1, x2, 0]` and
-/// `clk_true = clk + d_clk` (Groves sec. 14.3.3; the clock enters with +1).
+/// `clk_true = clk - d_clk` (Groves sec. 14.3.3; errors are computed - true, so the clock
+/// error enters with -1).
 ///
 /// With the unit line of sight `u = (r_sat - r_e) / |r_sat - r_e|`:
-/// `d rho / d x1 = u . east`, `d rho / d x2 = u . north`, `d rho / d d_clk = 1`.
+/// `d rho / d x1 = u . east`, `d rho / d x2 = u . north`, `d rho / d d_clk = -1`.
 /// `r_e` and `r_sat` are ECEF positions relative to the same origin; coinciding positions give
 /// non-finite entries (no panic).
 pub fn pseudorange_h(op: &InsOperatingPoint, r_e: &[f64; 3], r_sat: &[f64; 3]) -> [f64; 21] {
@@ -249,7 +250,7 @@ pub fn pseudorange_h(op: &InsOperatingPoint, r_e: &[f64; 3], r_sat: &[f64; 3]) -
     let mut row = [0.0; 21];
     row[X1] = u_enu[0];
     row[X2] = u_enu[1];
-    row[D_CLK] = 1.0;
+    row[D_CLK] = -1.0;
     row
 }
 
@@ -257,7 +258,7 @@ pub fn pseudorange_h(op: &InsOperatingPoint, r_e: &[f64; 3], r_sat: &[f64; 3]) -
 /// `rho_dot = (v_sat - v_true) . u_true + clkd_true`, with
 /// `v_true = C1(lat_t, lon_t) (v_n - [x3, x4, 0])`, `lat_t = lat - x2 / R_m`,
 /// `lon_t = lon - x1 / (R_n cos L)`, `u_true` the unit vector from `r_true` (as in
-/// [`pseudorange_h`]) to the satellite and `clkd_true = clkd + d_clkd`.
+/// [`pseudorange_h`]) to the satellite and `clkd_true = clkd - d_clkd`.
 ///
 /// Two first-order perturbations (Groves sec. 14.3.3, extended to the frame rotation):
 /// - velocity: `d v_true = C1 (eps x v_n - [x3, x4, 0])` with `eps` from
@@ -298,7 +299,7 @@ pub fn pseudorange_rate_h(
     // -(-[x3, x4, 0]) . u.
     row[X3] = u_enu[0];
     row[X4] = u_enu[1];
-    row[D_CLKD] = 1.0;
+    row[D_CLKD] = -1.0;
     row
 }
 

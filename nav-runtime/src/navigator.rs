@@ -1,0 +1,561 @@
+//! The navigation loop around a generated filter: strapdown INS, the filter's predict at its
+//! rate, tightly coupled GNSS updates (f64 prediction, fault detection and exclusion), camera
+//! landmark updates (slot management, moving-object screen), and the closed-loop feedback of
+//! every estimate into the nominal solution. It is the glue a firmware, the simulator and the
+//! replay all run, so that they run the same thing.
+//!
+//! Closed loop after every accepted update: the INS errors go into the INS and its sensor
+//! compensation, the clock errors into the nominal clock, the landmark errors into the slot
+//! references, and the filter's error state is zeroed. The next measurement is then predicted
+//! from the corrected nominal, so the innovation the filter gets is always relative to a zero
+//! error state (which is what the generated innovation-form updates assume).
+
+use crate::filter::{FilterError, GnssFilter, InsErrorFilter, LandmarkFilter, NavSnapshot};
+use crate::geodesy::{ecef_to_enu, enu_to_ecef, geodetic_to_ecef, GeodesyError, Geodetic};
+use crate::gnss::{
+    predict_measurement, GnssError, PredictionConfig, ReceiverEpoch, SatelliteState,
+};
+use crate::ins::{Correction, ImuIncrement, Ins, InsError, InsInit, NavSolution};
+use crate::integrity::{
+    detect_and_exclude, IntegrityConfig, IntegrityError, LandmarkCandidate, MotionMonitor,
+    PseudorangeResidual,
+};
+use crate::landmarks::{LandmarkError, LandmarkManager, LandmarkMap, LandmarkMode};
+use crate::math::{Mat3, Real, Vec3};
+
+/// Most satellites one epoch may carry.
+pub const MAX_SATELLITES: usize = 32;
+/// Most landmark observations one frame may carry.
+pub const MAX_OBSERVATIONS: usize = 64;
+/// Window (frames) of the moving-object screen.
+const SCREEN_WINDOW: usize = 20;
+
+/// Why a navigator call failed; the navigator is unchanged unless the variant says otherwise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum NavError {
+    /// The INS rejected the increment or a correction.
+    Ins(InsError),
+    /// The filter rejected a call.
+    Filter(FilterError),
+    /// Geodesy failed (non-finite or degenerate position).
+    Geodesy(GeodesyError),
+    /// GNSS prediction failed.
+    Gnss(GnssError),
+    /// Integrity monitoring failed.
+    Integrity(IntegrityError),
+    /// Landmark management failed.
+    Landmark(LandmarkError),
+    /// Too many satellites or observations for the fixed buffers.
+    TooMany,
+    /// A configuration value is out of range.
+    BadConfig,
+}
+
+impl From<InsError> for NavError {
+    fn from(e: InsError) -> Self {
+        Self::Ins(e)
+    }
+}
+impl From<FilterError> for NavError {
+    fn from(e: FilterError) -> Self {
+        Self::Filter(e)
+    }
+}
+impl From<GeodesyError> for NavError {
+    fn from(e: GeodesyError) -> Self {
+        Self::Geodesy(e)
+    }
+}
+impl From<GnssError> for NavError {
+    fn from(e: GnssError) -> Self {
+        Self::Gnss(e)
+    }
+}
+impl From<IntegrityError> for NavError {
+    fn from(e: IntegrityError) -> Self {
+        Self::Integrity(e)
+    }
+}
+impl From<LandmarkError> for NavError {
+    fn from(e: LandmarkError) -> Self {
+        Self::Landmark(e)
+    }
+}
+
+impl core::fmt::Display for NavError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Ins(e) => write!(f, "INS: {e}"),
+            Self::Filter(e) => write!(f, "filter: {e}"),
+            Self::Geodesy(e) => write!(f, "geodesy: {e:?}"),
+            Self::Gnss(e) => write!(f, "GNSS: {e:?}"),
+            Self::Integrity(e) => write!(f, "integrity: {e:?}"),
+            Self::Landmark(e) => write!(f, "landmarks: {e}"),
+            Self::TooMany => f.write_str("more satellites or observations than the buffers hold"),
+            Self::BadConfig => f.write_str("a navigator setting is out of range"),
+        }
+    }
+}
+
+/// Settings of the loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NavigatorConfig {
+    /// Filter (predict) period, s: the source's 10 Hz is 0.1.
+    pub filter_period_s: f64,
+    /// Local origin (ECEF, m) of the filter's relative positions (`r_e`, satellites,
+    /// landmarks): anywhere near the flight, so that f32 filters keep their precision.
+    pub origin_ecef: Vec3<f64>,
+    /// GNSS measurement prediction (mask, atmosphere models).
+    pub prediction: PredictionConfig,
+    /// Integrity thresholds (from the model's generated `INTEGRITY`).
+    pub integrity: IntegrityConfig,
+    /// Pseudorange sigma (m) for the fault detection's residual test.
+    pub pseudorange_sigma_m: f64,
+    /// Run fault detection and exclusion on every GNSS epoch.
+    pub gnss_fde: bool,
+    /// Landmark mode.
+    pub landmark_mode: LandmarkMode,
+    /// Camera mount: camera axes to body (FRD).
+    pub camera_to_body: Mat3<f64>,
+    /// Landmark tracks unseen for more frames than this are recycled.
+    pub max_unseen_frames: u32,
+    /// Index of the first landmark error state and the states per slot (closed loop of the
+    /// references); `None` for a filter without landmarks.
+    pub landmark_states: Option<(usize, usize)>,
+    /// Indices of the east and north position error states (horizontal sigma).
+    pub position_states: [usize; 2],
+    /// Screen landmarks for moving objects.
+    pub screen_landmarks: bool,
+}
+
+/// One satellite of a GNSS epoch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GnssObservation {
+    /// The satellite's state at transmit time (from the broadcast ephemeris).
+    pub satellite: SatelliteState,
+    /// Measured pseudorange, m.
+    pub pseudorange_m: f64,
+    /// Measured pseudorange rate, m/s (`None`: no Doppler).
+    pub pseudorange_rate_mps: Option<f64>,
+}
+
+/// One landmark observation of a camera frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImageObservation {
+    /// The tracker's id.
+    pub track_id: u32,
+    /// Normalised image point (x/z, y/z in camera axes).
+    pub z: [f64; 2],
+    /// Terrain height (m, the INS altitude's datum) under the landmark, for map building
+    /// (e.g. a terrain model looked up at the ray's ground point).
+    pub terrain_height_m: f64,
+}
+
+/// What one GNSS epoch did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GnssReport {
+    /// Satellites above the mask.
+    pub predicted: usize,
+    /// Excluded by fault detection.
+    pub excluded: usize,
+    /// Fault detection flagged the epoch.
+    pub fault_detected: bool,
+    /// Pseudorange updates accepted / rejected by the gate.
+    pub accepted: usize,
+    /// Rejected by the gate.
+    pub rejected: usize,
+}
+
+/// What one camera frame did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrameReport {
+    /// Observations that went into the filter and were accepted.
+    pub accepted: usize,
+    /// Rejected by the gate.
+    pub rejected: usize,
+    /// Slots initialised this frame.
+    pub initialised: usize,
+    /// Tracks dropped as moving.
+    pub banned: usize,
+    /// Observations skipped (table full, banned, ray misses the terrain).
+    pub skipped: usize,
+}
+
+/// The navigation loop with filter `F` and `N` landmark slots.
+pub struct Navigator<F: LandmarkFilter, const N: usize> {
+    ins: Ins<f64>,
+    filter: F,
+    config: NavigatorConfig,
+    clock: (f64, f64),
+    since_predict: f64,
+    height: Option<(f64, f64)>,
+    landmarks: LandmarkManager<F::Real, N>,
+    screen: MotionMonitor<N, SCREEN_WINDOW>,
+    predicts: u64,
+}
+
+fn real<T: Real>(v: f64) -> T {
+    T::from_f64(v)
+}
+
+impl<F, const N: usize> Navigator<F, N>
+where
+    F: InsErrorFilter + GnssFilter + LandmarkFilter,
+    for<'a> F::Inputs: From<&'a NavSnapshot<F::Real>>,
+{
+    /// A navigator from an aligned INS, a filter at its initial covariance, and the nominal
+    /// receiver clock (offset m, drift m/s).
+    pub fn new(
+        init: &InsInit<f64>,
+        filter: F,
+        config: NavigatorConfig,
+        clock: (f64, f64),
+    ) -> Result<Self, NavError> {
+        let valid = config.filter_period_s > 0.0
+            && config.filter_period_s.is_finite()
+            && config.origin_ecef.is_finite()
+            && config.pseudorange_sigma_m > 0.0
+            && N <= F::SLOTS;
+        if !valid {
+            return Err(NavError::BadConfig);
+        }
+        config.integrity.validate()?;
+        let m = &config.camera_to_body;
+        let mount = Mat3::from_rows([0, 1, 2].map(|i| m.row(i).to_array().map(real)));
+        Ok(Self {
+            ins: Ins::new(init)?,
+            filter,
+            config,
+            clock,
+            since_predict: 0.0,
+            height: None,
+            landmarks: LandmarkManager::new(config.landmark_mode, mount, config.max_unseen_frames),
+            screen: MotionMonitor::new(),
+            predicts: 0,
+        })
+    }
+
+    /// The filter.
+    pub fn filter(&self) -> &F {
+        &self.filter
+    }
+
+    /// The nominal (corrected) navigation solution.
+    pub fn solution(&self) -> NavSolution<f64> {
+        self.ins.solution()
+    }
+
+    /// The nominal receiver clock (offset m, drift m/s).
+    pub fn clock(&self) -> (f64, f64) {
+        self.clock
+    }
+
+    /// Filter predictions so far.
+    pub fn predicts(&self) -> u64 {
+        self.predicts
+    }
+
+    /// Horizontal position sigma (m) from the filter's covariance.
+    pub fn horizontal_sigma(&self) -> f64 {
+        let [e, n] = self.config.position_states;
+        let v = |i| {
+            self.filter
+                .covariance(i, i)
+                .map_or(f64::NAN, |v| v.to_f64())
+        };
+        libm::sqrt(v(e) + v(n))
+    }
+
+    /// The landmark table.
+    pub fn landmarks(&self) -> &LandmarkManager<F::Real, N> {
+        &self.landmarks
+    }
+
+    /// The INS solution as the filter's inputs (f64).
+    pub fn snapshot(&self) -> Result<NavSnapshot<f64>, NavError> {
+        let s = self.ins.solution();
+        let r = geodetic_to_ecef(&Geodetic {
+            latitude_rad: s.latitude,
+            longitude_rad: s.longitude,
+            height_m: s.height,
+        })?;
+        let r_e = r - self.config.origin_ecef;
+        Ok(NavSnapshot {
+            lat: s.latitude,
+            lon: s.longitude,
+            h: s.height,
+            v_n: s.velocity_enu.to_array(),
+            c_bn: [0, 1, 2].map(|i| s.c_bn.row(i).to_array()),
+            f_b: s.specific_force_body.to_array(),
+            w_b: s.angular_rate_body.to_array(),
+            r_e: r_e.to_array(),
+            clk: self.clock.0,
+            clkd: self.clock.1,
+        })
+    }
+
+    fn filter_snapshot(&self) -> Result<NavSnapshot<F::Real>, NavError> {
+        let s = self.snapshot()?;
+        Ok(NavSnapshot {
+            lat: real(s.lat),
+            lon: real(s.lon),
+            h: real(s.h),
+            v_n: s.v_n.map(real),
+            c_bn: s.c_bn.map(|r| r.map(real)),
+            f_b: s.f_b.map(real),
+            w_b: s.w_b.map(real),
+            r_e: s.r_e.map(real),
+            clk: real(s.clk),
+            clkd: real(s.clkd),
+        })
+    }
+
+    /// The external vertical source (barometric altitude, m, and vertical speed, m/s) for the
+    /// following IMU steps.
+    pub fn altimeter(&mut self, height_m: f64, vertical_speed_mps: f64) -> Result<(), NavError> {
+        if !(height_m.is_finite() && vertical_speed_mps.is_finite()) {
+            return Err(NavError::Ins(InsError::NonFinite));
+        }
+        self.height = Some((height_m, vertical_speed_mps));
+        Ok(())
+    }
+
+    /// One IMU increment: the INS steps; when a filter period has passed, the filter predicts.
+    pub fn imu(&mut self, increment: &ImuIncrement<f64>) -> Result<(), NavError> {
+        match self.height {
+            Some((h, vz)) => self.ins.step_with_vertical(increment, h, vz)?,
+            None => self.ins.step(increment)?,
+        }
+        self.clock.0 += self.clock.1 * increment.dt;
+        self.since_predict += increment.dt;
+        if self.since_predict >= self.config.filter_period_s * (1.0 - 1e-9) {
+            let snap = self.filter_snapshot()?;
+            let inputs = F::Inputs::from(&snap);
+            self.filter.predict(&inputs, real(self.since_predict))?;
+            self.since_predict = 0.0;
+            self.predicts += 1;
+        }
+        Ok(())
+    }
+
+    /// Moves every estimate into the nominal solution and zeroes the filter's error state.
+    fn close_loop(&mut self) -> Result<(), NavError> {
+        let c = self.filter.ins_correction();
+        let v = |x: Vec3<F::Real>| Vec3::new(x.x.to_f64(), x.y.to_f64(), x.z.to_f64());
+        let correction = Correction {
+            position_east: c.position_east.to_f64(),
+            position_north: c.position_north.to_f64(),
+            velocity_east: c.velocity_east.to_f64(),
+            velocity_north: c.velocity_north.to_f64(),
+            attitude: v(c.attitude),
+            gyro_bias: v(c.gyro_bias),
+            gyro_scale: v(c.gyro_scale),
+            accel_bias: v(c.accel_bias),
+            accel_scale: v(c.accel_scale),
+        };
+        self.ins.apply_correction(&correction)?;
+        let (dclk, dclkd) = self.filter.clock_errors();
+        self.clock.0 -= dclk.to_f64();
+        self.clock.1 -= dclkd.to_f64();
+        if let Some((first, per)) = self.config.landmark_states {
+            for slot in 0..N {
+                if self.landmarks.entry(slot).is_none() {
+                    continue;
+                }
+                let i = first + slot * per;
+                let d = [0, 1, 2].map(|k| self.filter.state(i + k).unwrap_or(F::Real::ZERO));
+                self.landmarks.correct_reference(slot, d)?;
+            }
+        }
+        self.filter.reset_state();
+        Ok(())
+    }
+
+    /// One GNSS epoch (every satellite's state at its transmit time): fault detection and
+    /// exclusion over the residuals, then one pseudorange (and rate) update per usable
+    /// satellite, each predicted from the nominal corrected by the ones before.
+    pub fn gnss(&mut self, observations: &[GnssObservation]) -> Result<GnssReport, NavError> {
+        if observations.len() > MAX_SATELLITES {
+            return Err(NavError::TooMany);
+        }
+        let mut report = GnssReport::default();
+        // Residuals at the epoch's nominal, for fault detection.
+        let empty = PseudorangeResidual {
+            id: 0,
+            line_of_sight: [0.0; 3],
+            innovation: 0.0,
+            sigma: 1.0,
+        };
+        let mut residuals = [empty; MAX_SATELLITES];
+        let mut which = [0usize; MAX_SATELLITES];
+        let (rx, lat, lon) = self.receiver()?;
+        for (k, obs) in observations.iter().enumerate() {
+            let Ok(p) = predict_measurement(&rx, &obs.satellite, &self.config.prediction) else {
+                continue; // below the mask or unusable
+            };
+            let los = ecef_to_enu(p.line_of_sight_ecef, lat, lon);
+            residuals[report.predicted] = PseudorangeResidual {
+                id: obs.satellite.prn,
+                line_of_sight: los.to_array(),
+                innovation: obs.pseudorange_m - p.pseudorange_m,
+                sigma: self.config.pseudorange_sigma_m,
+            };
+            which[report.predicted] = k;
+            report.predicted += 1;
+        }
+        let residuals = &residuals[..report.predicted];
+        let fde = if self.config.gnss_fde
+            && report.predicted >= self.config.integrity.gnss_min_satellites as usize
+        {
+            Some(detect_and_exclude(residuals, &self.config.integrity)?)
+        } else {
+            None
+        };
+        report.fault_detected = fde.is_some_and(|r| r.fault_detected);
+        for (j, &k) in which[..report.predicted].iter().enumerate() {
+            if fde.is_some_and(|r| !r.usable(j)) {
+                report.excluded += 1;
+                continue;
+            }
+            let obs = &observations[k];
+            let (rx, _, _) = self.receiver()?;
+            let p = predict_measurement(&rx, &obs.satellite, &self.config.prediction)?;
+            let r_sat = rx.position_ecef_m + p.line_of_sight_ecef.scale(p.geometric_range_m)
+                - self.config.origin_ecef;
+            let snap = self.filter_snapshot()?;
+            let inputs = F::Inputs::from(&snap);
+            let r_sat = r_sat.to_array().map(real);
+            let o = self.filter.update_pseudorange(
+                &inputs,
+                r_sat,
+                real(obs.pseudorange_m - p.pseudorange_m),
+            )?;
+            if o.accepted {
+                report.accepted += 1;
+                self.close_loop()?;
+            } else {
+                report.rejected += 1;
+            }
+            if let Some(rate) = obs.pseudorange_rate_mps {
+                let (rx, _, _) = self.receiver()?;
+                let p = predict_measurement(&rx, &obs.satellite, &self.config.prediction)?;
+                let snap = self.filter_snapshot()?;
+                let inputs = F::Inputs::from(&snap);
+                let v_sat = obs.satellite.velocity_ecef_mps.to_array().map(real);
+                let o = self.filter.update_pseudorange_rate(
+                    &inputs,
+                    r_sat,
+                    v_sat,
+                    real(rate - p.pseudorange_rate_mps),
+                )?;
+                if o.accepted {
+                    self.close_loop()?;
+                }
+            }
+        }
+        Ok(report)
+    }
+
+    /// The receiver at the nominal: ECEF position and velocity, clock; and its latitude and
+    /// longitude.
+    fn receiver(&self) -> Result<(ReceiverEpoch, f64, f64), NavError> {
+        let s = self.ins.solution();
+        let r = geodetic_to_ecef(&Geodetic {
+            latitude_rad: s.latitude,
+            longitude_rad: s.longitude,
+            height_m: s.height,
+        })?;
+        let v = enu_to_ecef(s.velocity_enu, s.latitude, s.longitude);
+        let rx = ReceiverEpoch::new(r, v, self.clock.0, self.clock.1)?;
+        Ok((rx, s.latitude, s.longitude))
+    }
+
+    /// One camera frame at the current INS time: each observation is matched to its slot
+    /// (new tracks initialised from the map or by map building on the terrain at its
+    /// `terrain_height_m`), screened for moving objects, and used for a landmark update.
+    pub fn camera<M: LandmarkMap<F::Real>>(
+        &mut self,
+        observations: &[ImageObservation],
+        map: &M,
+    ) -> Result<FrameReport, NavError> {
+        if observations.len() > MAX_OBSERVATIONS {
+            return Err(NavError::TooMany);
+        }
+        let mut report = FrameReport::default();
+        let _ = self.landmarks.expire_stale(&mut self.filter)?;
+        self.landmarks.begin_frame();
+        let snap = self.filter_snapshot()?;
+        let inputs = F::Inputs::from(&snap);
+        let mut candidates = [LandmarkCandidate::default(); MAX_OBSERVATIONS];
+        let mut sightings = [None; MAX_OBSERVATIONS];
+        let mut count = 0;
+        let (lat, lon) = (self.ins.solution().latitude, self.ins.solution().longitude);
+        for obs in observations {
+            let z = obs.z.map(real);
+            let Ok(s) = self.landmarks.observe(
+                &mut self.filter,
+                &inputs,
+                &snap,
+                obs.track_id,
+                z,
+                map,
+                real(obs.terrain_height_m),
+            ) else {
+                report.skipped += 1;
+                continue;
+            };
+            report.initialised += usize::from(s.initialised);
+            let reference = Vec3::new(
+                s.reference[0].to_f64(),
+                s.reference[1].to_f64(),
+                s.reference[2].to_f64(),
+            );
+            let g = ecef_to_enu(reference, lat, lon);
+            candidates[count] = LandmarkCandidate {
+                slot: s.slot,
+                ground_position: [g.x, g.y],
+                ..LandmarkCandidate::default()
+            };
+            sightings[count] = Some((obs.track_id, s.slot, z));
+            count += 1;
+        }
+        if self.config.screen_landmarks && count > 0 {
+            let t = self.ins.solution().time;
+            self.screen
+                .screen(t, &mut candidates[..count], &self.config.integrity)?;
+        }
+        for (c, s) in candidates[..count].iter().zip(&sightings[..count]) {
+            let Some((track, slot, z)) = *s else { continue };
+            if self.config.screen_landmarks && c.rejected {
+                self.landmarks.ban_track(&mut self.filter, track)?;
+                self.screen.forget(c.slot);
+                report.banned += 1;
+                continue;
+            }
+            if self.config.screen_landmarks && !c.use_measurement {
+                continue;
+            }
+            let Some(entry) = self.landmarks.entry(slot) else {
+                continue;
+            };
+            if entry.first_frame == self.landmarks.frame()
+                && entry.source == crate::landmarks::ReferenceSource::Built
+            {
+                continue; // that sighting defined the reference
+            }
+            let snap = self.filter_snapshot()?;
+            let inputs = F::Inputs::from(&snap);
+            let o = self
+                .filter
+                .update_landmark(slot, &inputs, entry.reference, z)?;
+            self.screen.record_nis(slot, o.nis.to_f64())?;
+            if o.accepted {
+                report.accepted += 1;
+                self.close_loop()?;
+            } else {
+                report.rejected += 1;
+            }
+        }
+        Ok(report)
+    }
+}

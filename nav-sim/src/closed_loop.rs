@@ -1,0 +1,463 @@
+//! The closed loop: a scenario's sensor stream driving nav-runtime's [`Navigator`] (strapdown
+//! INS, a navsynth-generated filter at 10 Hz, GNSS with fault detection, camera landmarks with
+//! the moving-object screen, closed-loop feedback), compared with the truth at every filter
+//! step.
+
+use nav_runtime::camera::Pixel;
+use nav_runtime::filter::{GnssFilter, InsErrorFilter, LandmarkFilter, NavSnapshot};
+use nav_runtime::geodesy::{
+    ecef_to_geodetic, geodetic_to_ecef, meridian_radius, prime_vertical_radius, Geodetic,
+};
+use nav_runtime::integrity::IntegrityConfig;
+use nav_runtime::landmarks::ray_terrain_intersection;
+use nav_runtime::landmarks::{LandmarkMode, NoMap};
+use nav_runtime::math::Vec3;
+use nav_runtime::navigator::{
+    GnssObservation, ImageObservation, Navigator, NavigatorConfig, MAX_OBSERVATIONS,
+};
+
+use crate::camera::mount_matrix;
+use crate::filters;
+use crate::metrics::{horizontal_error_m, percent_of_distance};
+use crate::scenario::{MapMode, Scenario};
+use crate::stream::{SensorEvent, SensorStream};
+use crate::{SensorProfile, SimError};
+
+/// The class profiles with a generated filter built in (`build.rs`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FilterClass {
+    /// models/navigation.ron.
+    Navigation,
+    /// models/tactical.ron.
+    Tactical,
+    /// models/mems.ron.
+    Mems,
+}
+
+impl FilterClass {
+    /// The state names of the built-in filter (to check that a model is the one it was
+    /// generated from).
+    pub fn state_names(self) -> &'static [&'static str] {
+        match self {
+            Self::Navigation => &filters::navigation::STATE_NAMES,
+            Self::Tactical => &filters::tactical::STATE_NAMES,
+            Self::Mems => &filters::mems::STATE_NAMES,
+        }
+    }
+
+    /// The class of a shipped model by its name (`navigation`, `tactical`, `mems`).
+    pub fn from_model_name(name: &str) -> Option<Self> {
+        match name {
+            "navigation" => Some(Self::Navigation),
+            "tactical" => Some(Self::Tactical),
+            "mems" => Some(Self::Mems),
+            _ => None,
+        }
+    }
+}
+
+/// The state at one filter step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    /// Time, s.
+    pub time_s: f64,
+    /// Distance flown, m.
+    pub distance_m: f64,
+    /// Horizontal position error (east, north), m, estimate - truth.
+    pub error_en_m: (f64, f64),
+    /// Filter horizontal sigma, m.
+    pub sigma_h_m: f64,
+    /// GNSS measurements were available at the last epoch.
+    pub gnss: bool,
+    /// Landmark slots in use.
+    pub slots_in_use: usize,
+}
+
+/// A whole run.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Run {
+    /// One sample per filter step (10 Hz).
+    pub samples: Vec<Sample>,
+    /// GNSS epochs processed, satellites excluded, pseudorange updates accepted / rejected.
+    pub gnss_epochs: usize,
+    /// Satellites excluded by fault detection.
+    pub gnss_excluded: usize,
+    /// Pseudorange updates accepted.
+    pub gnss_accepted: usize,
+    /// Pseudorange updates rejected by the gate.
+    pub gnss_rejected: usize,
+    /// Landmark updates accepted.
+    pub landmark_accepted: usize,
+    /// Landmark updates rejected by the gate.
+    pub landmark_rejected: usize,
+    /// Landmark slots initialised.
+    pub landmark_initialised: usize,
+    /// Tracks banned as moving.
+    pub landmark_banned: usize,
+}
+
+impl Run {
+    /// Final horizontal error, m.
+    pub fn final_error_m(&self) -> f64 {
+        self.samples
+            .last()
+            .map_or(f64::NAN, |s| libm::hypot(s.error_en_m.0, s.error_en_m.1))
+    }
+
+    /// Final error in % of the distance flown.
+    pub fn final_percent_of_distance(&self) -> Option<f64> {
+        let s = self.samples.last()?;
+        percent_of_distance(libm::hypot(s.error_en_m.0, s.error_en_m.1), s.distance_m)
+    }
+
+    /// The first sample at or after `distance_m` flown.
+    pub fn at_distance(&self, distance_m: f64) -> Option<&Sample> {
+        self.samples.iter().find(|s| s.distance_m >= distance_m)
+    }
+
+    /// A summary table: error figures at the end, at 10 km and 100 km, and the counters.
+    pub fn summary(&self) -> String {
+        use std::fmt::Write as _;
+        let mut t = String::new();
+        let err = |s: &Sample| libm::hypot(s.error_en_m.0, s.error_en_m.1);
+        let (mut max, mut sum2) = (0.0_f64, 0.0);
+        for s in &self.samples {
+            max = max.max(err(s));
+            sum2 += err(s) * err(s);
+        }
+        let rms = (sum2 / self.samples.len().max(1) as f64).sqrt();
+        let _ = writeln!(t, "{:<34} {:>12}", "figure", "value");
+        if let Some(last) = self.samples.last() {
+            let _ = writeln!(t, "{:<34} {:>12.1}", "duration (s)", last.time_s);
+            let _ = writeln!(t, "{:<34} {:>12.0}", "distance flown (m)", last.distance_m);
+            let _ = writeln!(
+                t,
+                "{:<34} {:>12.2}",
+                "final horizontal error (m)",
+                err(last)
+            );
+            let _ = writeln!(
+                t,
+                "{:<34} {:>12.2}",
+                "final horizontal sigma (m)", last.sigma_h_m
+            );
+        }
+        for km in [10.0, 100.0] {
+            if let Some(s) = self.at_distance(km * 1000.0) {
+                let _ = writeln!(
+                    t,
+                    "{:<34} {:>12.3}",
+                    format!("error at {km:.0} km (% of distance)"),
+                    100.0 * err(s) / s.distance_m
+                );
+            }
+        }
+        let _ = writeln!(t, "{:<34} {:>12.2}", "max horizontal error (m)", max);
+        let _ = writeln!(t, "{:<34} {:>12.2}", "RMS horizontal error (m)", rms);
+        let _ = writeln!(t, "{:<34} {:>12}", "GNSS epochs", self.gnss_epochs);
+        let _ = writeln!(
+            t,
+            "{:<34} {:>12}",
+            "pseudoranges accepted / rejected",
+            format!("{} / {}", self.gnss_accepted, self.gnss_rejected)
+        );
+        let _ = writeln!(
+            t,
+            "{:<34} {:>12}",
+            "satellites excluded (FDE)", self.gnss_excluded
+        );
+        let _ = writeln!(
+            t,
+            "{:<34} {:>12}",
+            "landmark updates accepted / rej.",
+            format!("{} / {}", self.landmark_accepted, self.landmark_rejected)
+        );
+        let _ = writeln!(
+            t,
+            "{:<34} {:>12}",
+            "landmark slots initialised", self.landmark_initialised
+        );
+        let _ = writeln!(
+            t,
+            "{:<34} {:>12}",
+            "tracks banned as moving", self.landmark_banned
+        );
+        t
+    }
+
+    /// The samples as CSV (`time_s,distance_m,error_east_m,error_north_m,sigma_h_m,gnss,slots`).
+    pub fn csv(&self) -> String {
+        use std::fmt::Write as _;
+        let mut t =
+            String::from("time_s,distance_m,error_east_m,error_north_m,sigma_h_m,gnss,slots\n");
+        for s in &self.samples {
+            let _ = writeln!(
+                t,
+                "{:.2},{:.1},{:.4},{:.4},{:.4},{},{}",
+                s.time_s,
+                s.distance_m,
+                s.error_en_m.0,
+                s.error_en_m.1,
+                s.sigma_h_m,
+                u8::from(s.gnss),
+                s.slots_in_use
+            );
+        }
+        t
+    }
+}
+
+/// Runs `scenario` with the generated filter of `class`, sensor errors from `profile`,
+/// noise seed `seed`.
+pub fn run(
+    class: FilterClass,
+    scenario: &Scenario,
+    profile: &SensorProfile,
+    seed: u64,
+) -> Result<Run, SimError> {
+    macro_rules! with {
+        ($m:ident) => {{
+            use filters::$m as f;
+            run_with::<f::Filter, 8>(
+                scenario,
+                profile,
+                seed,
+                f::Filter::new(),
+                f::INTEGRITY,
+                [f::idx::X1, f::idx::X2],
+                (f::idx::DR1_1, 3),
+            )
+        }};
+    }
+    match class {
+        FilterClass::Navigation => with!(navigation),
+        FilterClass::Tactical => with!(tactical),
+        FilterClass::Mems => with!(mems),
+    }
+}
+
+/// The scenario's terrain as a terrain model over geodetic positions (the same east/north grid
+/// as the landmark generator: metres from the start along the meridian and the parallel).
+struct Dem<'a> {
+    scenario: &'a Scenario,
+    lat0: f64,
+    lon0: f64,
+    north_scale: f64,
+    east_scale: f64,
+}
+
+impl<'a> Dem<'a> {
+    fn new(scenario: &'a Scenario, start: &Geodetic) -> Self {
+        let lat = start.latitude_rad;
+        Self {
+            scenario,
+            lat0: lat,
+            lon0: start.longitude_rad,
+            north_scale: meridian_radius(lat),
+            east_scale: prime_vertical_radius(lat) * lat.cos(),
+        }
+    }
+
+    fn height(&self, lat: f64, lon: f64) -> f64 {
+        let dlon = libm::remainder(lon - self.lon0, 2.0 * std::f64::consts::PI);
+        self.scenario
+            .terrain
+            .height_m(dlon * self.east_scale, (lat - self.lat0) * self.north_scale)
+    }
+}
+
+fn run_with<F, const N: usize>(
+    scenario: &Scenario,
+    profile: &SensorProfile,
+    seed: u64,
+    filter: F,
+    integrity: IntegrityConfig,
+    position_states: [usize; 2],
+    landmark_states: (usize, usize),
+) -> Result<Run, SimError>
+where
+    F: InsErrorFilter<Real = f64> + GnssFilter + LandmarkFilter,
+    for<'a> F::Inputs: From<&'a NavSnapshot<f64>>,
+{
+    let mut stream = SensorStream::new(scenario, profile, seed)?;
+    let alignment = *stream.initial_alignment();
+    let origin = geodetic_to_ecef(&alignment.truth.position)?;
+    let prediction = stream.gnss().map(|g| g.prediction_config()).unwrap_or(
+        nav_runtime::gnss::PredictionConfig {
+            elevation_mask_rad: 10f64.to_radians(),
+            ionosphere: None,
+            troposphere: true,
+        },
+    );
+    let camera = stream.camera().map(|c| *c.camera());
+    let (mount, mode) = match &scenario.camera {
+        Some(c) => (
+            mount_matrix(c.mount_roll_deg, c.mount_pitch_deg, c.mount_yaw_deg),
+            match scenario.landmarks.as_ref().map(|l| l.mode) {
+                Some(MapMode::KnownMap) => LandmarkMode::Combined,
+                _ => LandmarkMode::MapBuilding,
+            },
+        ),
+        None => (
+            nav_runtime::math::Mat3::identity(),
+            LandmarkMode::MapBuilding,
+        ),
+    };
+    let config = NavigatorConfig {
+        filter_period_s: 0.1,
+        origin_ecef: origin,
+        prediction,
+        integrity,
+        pseudorange_sigma_m: profile.pseudorange_sigma_m,
+        gnss_fde: true,
+        landmark_mode: mode,
+        camera_to_body: mount,
+        max_unseen_frames: 5,
+        landmark_states: Some(landmark_states),
+        position_states,
+        screen_landmarks: true,
+    };
+    let mut nav: Navigator<F, N> = Navigator::new(&alignment.ins_init, filter, config, (0.0, 0.0))
+        .map_err(|e| SimError::Navigation(e.to_string()))?;
+    let trajectory = stream.trajectory().clone();
+    let dem = Dem::new(scenario, &alignment.truth.position);
+    let mut out = Run::default();
+    let mut last_predicts = 0;
+    let mut gnss_now = false;
+    let nav_err = |e: nav_runtime::navigator::NavError| SimError::Navigation(e.to_string());
+    for event in &mut stream {
+        match event? {
+            SensorEvent::Imu(s) => {
+                nav.imu(&s.increment).map_err(nav_err)?;
+                if nav.predicts() != last_predicts {
+                    last_predicts = nav.predicts();
+                    let truth = trajectory.truth(s.time_s)?;
+                    let sol = nav.solution();
+                    let estimate = Geodetic {
+                        latitude_rad: sol.latitude,
+                        longitude_rad: sol.longitude,
+                        height_m: truth.position.height_m,
+                    };
+                    out.samples.push(Sample {
+                        time_s: s.time_s,
+                        distance_m: truth.distance_m,
+                        error_en_m: horizontal_error_m(&estimate, &truth.position)?,
+                        sigma_h_m: nav.horizontal_sigma(),
+                        gnss: gnss_now,
+                        slots_in_use: nav.landmarks().occupied(),
+                    });
+                }
+            }
+            SensorEvent::Altimeter(a) => {
+                nav.altimeter(a.height_m, a.vertical_speed_mps)
+                    .map_err(nav_err)?;
+            }
+            SensorEvent::Gnss(epoch) => {
+                let obs: Vec<GnssObservation> = epoch
+                    .measurements
+                    .iter()
+                    .map(|m| GnssObservation {
+                        satellite: m.satellite,
+                        pseudorange_m: m.pseudorange_m,
+                        pseudorange_rate_mps: Some(m.pseudorange_rate_mps),
+                    })
+                    .collect();
+                gnss_now = !obs.is_empty();
+                let r = nav.gnss(&obs).map_err(nav_err)?;
+                out.gnss_epochs += 1;
+                out.gnss_excluded += r.excluded;
+                out.gnss_accepted += r.accepted;
+                out.gnss_rejected += r.rejected;
+            }
+            SensorEvent::Camera(frame) => {
+                let Some(cam) = camera.as_ref() else { continue };
+                let snap = nav.snapshot().map_err(nav_err)?;
+                let nadir_height = dem.height(snap.lat, snap.lon);
+                let mut obs = Vec::with_capacity(frame.observations.len());
+                for o in frame.observations.iter().take(MAX_OBSERVATIONS) {
+                    let p = cam
+                        .intrinsics
+                        .pixel_to_normalized(Pixel {
+                            u: o.pixel.u,
+                            v: o.pixel.v,
+                        })
+                        .map_err(|e| SimError::Navigation(format!("camera: {e}")))?;
+                    // The terrain model at the ray's ground point (one refinement of the
+                    // plane through the point below the drone).
+                    let terrain_height_m =
+                        ray_terrain_intersection(&snap, &mount, [p.x, p.y], nadir_height)
+                            .ok()
+                            .and_then(|g| ecef_to_geodetic(origin + Vec3::from_array(g)).ok())
+                            .map_or(nadir_height, |g| {
+                                dem.height(g.latitude_rad, g.longitude_rad)
+                            });
+                    obs.push(ImageObservation {
+                        // Track ids are unique per run; the manager keys on 32 bits.
+                        track_id: (o.track_id & 0xffff_ffff) as u32,
+                        z: [p.x, p.y],
+                        terrain_height_m,
+                    });
+                }
+                let r = nav.camera(&obs, &NoMap).map_err(nav_err)?;
+                out.landmark_accepted += r.accepted;
+                out.landmark_rejected += r.rejected;
+                out.landmark_initialised += r.initialised;
+                out.landmark_banned += r.banned;
+            }
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn workspace(path: &str) -> std::path::PathBuf {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(path)
+    }
+
+    /// The demo flight (GNSS + landmarks, a pseudorange ramp on one satellite) through the
+    /// generated tactical filter: the truth oracle says the error stays at the metre level and
+    /// within a few sigma, GNSS and landmark updates are used, and the run is deterministic.
+    #[test]
+    fn tactical_demo_navigates_with_gnss_and_landmarks() {
+        let scenario = Scenario::load(workspace("scenarios/tactical-demo.ron")).expect("scenario");
+        let profile = SensorProfile::load(workspace("models/tactical.ron")).expect("profile");
+        let r = run(FilterClass::Tactical, &scenario, &profile, 7).expect("run");
+        assert!(r.samples.len() > 2900, "{} filter steps", r.samples.len());
+        assert!(r.gnss_accepted > 2000, "{r:?}");
+        assert!(r.landmark_accepted > 5000, "{r:?}");
+        let after_convergence = &r.samples[300..];
+        let max = after_convergence
+            .iter()
+            .map(|s| libm::hypot(s.error_en_m.0, s.error_en_m.1))
+            .fold(0.0, f64::max);
+        assert!(max < 5.0, "max horizontal error {max} m");
+        let worst_ratio = after_convergence
+            .iter()
+            .map(|s| libm::hypot(s.error_en_m.0, s.error_en_m.1) / s.sigma_h_m)
+            .fold(0.0, f64::max);
+        assert!(worst_ratio < 6.0, "error / sigma reached {worst_ratio}");
+        let again = run(FilterClass::Tactical, &scenario, &profile, 7).expect("run");
+        assert_eq!(
+            again.samples.last(),
+            r.samples.last(),
+            "deterministic per seed"
+        );
+    }
+
+    #[test]
+    fn shipped_model_names_have_filters() {
+        for (name, class) in [
+            ("navigation", FilterClass::Navigation),
+            ("tactical", FilterClass::Tactical),
+            ("mems", FilterClass::Mems),
+        ] {
+            assert_eq!(FilterClass::from_model_name(name), Some(class));
+        }
+        assert_eq!(FilterClass::from_model_name("tactical-1"), None);
+    }
+}
