@@ -5,19 +5,13 @@
 //! - `tactical_host` (f64, unrolled), `tactical_host_compact` (f64, compact form) and
 //!   `tactical_cortex_m4f` (f32, compact form): models/tactical.ron as shipped, 8 landmark
 //!   slots, 45 states;
-//! - `navigation_host`, `navigation_cortex_m4f`, `mems_host`, `mems_cortex_m4f`: the
-//!   navigation and mems models with their landmark block repeated 2 times instead of 8
-//!   (27 states). Why: each unrolled 45-state host crate is ~3.6 MB of straight-line code and
-//!   about a minute of release compile on 2 cores; more of them would blow this crate's build
-//!   budget.
-//!   The f32-vs-f64 test is about the numerical behaviour of each INS class's noise figures,
-//!   which the number of identical landmark slots does not change.
+//! - `navigation_host`, `mems_host` (f64, compact form: target `host-compact`) and
+//!   `navigation_cortex_m4f`, `mems_cortex_m4f` (f32, compact form): models/navigation.ron and
+//!   models/mems.ron as shipped (45 states). Only tactical gets the unrolled host crate (about
+//!   3.6 MB of straight-line code and a minute of release compile on 2 cores); the compact
+//!   form is proven equal to it by tests/equivalence_compact.rs.
 
-use std::fs;
 use std::path::{Path, PathBuf};
-
-/// Landmark slots kept in the reduced navigation and mems models.
-const REDUCED_SLOTS: u32 = 2;
 
 fn main() {
     if let Err(message) = run() {
@@ -36,16 +30,12 @@ fn run() -> Result<(), String> {
     for target in ["host", "host-compact", "cortex-m4f"] {
         generate(&models.join("tactical.ron"), target, &out, "tactical")?;
     }
+    // navigation and mems: the f64 side in the compact form (proven equal to the unrolled
+    // one by equivalence_compact.rs), so that CI compiles one unrolled 45-state crate, not three.
     for class in ["navigation", "mems"] {
-        let reduced = reduced_model(&models, class, &out)?;
-        // Rerun when the shipped model changes (the reduced copy is derived from it).
-        println!(
-            "cargo:rerun-if-changed={}",
-            models.join(format!("{class}.ron")).display()
-        );
-        for target in ["host", "cortex-m4f"] {
-            generate(&reduced, target, &out, class)?;
-        }
+        let model = models.join(format!("{class}.ron"));
+        generate_as(&model, "host-compact", &out, &format!("{class}_host"))?;
+        generate(&model, "cortex-m4f", &out, class)?;
     }
     Ok(())
 }
@@ -56,7 +46,17 @@ fn env_var(name: &str) -> Result<String, String> {
 
 /// Generates `<out>/<prefix>_<target>/filter.rs` from `model` for `target`.
 fn generate(model: &Path, target: &str, out: &Path, prefix: &str) -> Result<(), String> {
-    let dir = out.join(format!("{prefix}_{}", target.replace('-', "_")));
+    generate_as(
+        model,
+        target,
+        out,
+        &format!("{prefix}_{}", target.replace('-', "_")),
+    )
+}
+
+/// Generates `<out>/<name>/filter.rs` from `model` for `target`.
+fn generate_as(model: &Path, target: &str, out: &Path, name: &str) -> Result<(), String> {
+    let dir = out.join(name);
     nav_codegen::Builder::new()
         .model(model)
         .target(target)
@@ -64,32 +64,4 @@ fn generate(model: &Path, target: &str, out: &Path, prefix: &str) -> Result<(), 
         .generate()
         .map(|_| ())
         .map_err(|e| format!("{} for {target}: {e}", model.display()))
-}
-
-/// Writes `<out>/models/<class>.ron`: the shipped model with its landmark block repeated
-/// [`REDUCED_SLOTS`] times, include paths made absolute so the copy resolves the shipped
-/// blocks.
-fn reduced_model(models: &Path, class: &str, out: &Path) -> Result<PathBuf, String> {
-    let source = models.join(format!("{class}.ron"));
-    let text = fs::read_to_string(&source).map_err(|e| format!("{}: {e}", source.display()))?;
-    let slots_from = "Include(file: \"blocks/landmarks.ron\", repeat: 8)";
-    if !text.contains(slots_from) {
-        return Err(format!(
-            "{} no longer includes `{slots_from}`; update build.rs",
-            source.display()
-        ));
-    }
-    let blocks = models.join("blocks");
-    let blocks = blocks.display().to_string().replace('\\', "/");
-    let reduced = text
-        .replace(
-            slots_from,
-            &format!("Include(file: \"blocks/landmarks.ron\", repeat: {REDUCED_SLOTS})"),
-        )
-        .replace("file: \"blocks/", &format!("file: \"{blocks}/"));
-    let dir = out.join("models");
-    fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let path = dir.join(format!("{class}.ron"));
-    fs::write(&path, reduced).map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok(path)
 }
