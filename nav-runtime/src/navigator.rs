@@ -20,7 +20,9 @@ use crate::integrity::{
     detect_and_exclude, IntegrityConfig, IntegrityError, LandmarkCandidate, MotionMonitor,
     PseudorangeResidual,
 };
-use crate::landmarks::{LandmarkError, LandmarkManager, LandmarkMap, LandmarkMode};
+use crate::landmarks::{
+    ray_terrain_intersection, LandmarkError, LandmarkManager, LandmarkMap, LandmarkMode,
+};
 use crate::math::{Mat3, Real, Vec3};
 
 /// Most satellites one epoch may carry.
@@ -489,7 +491,13 @@ where
         let mut candidates = [LandmarkCandidate::default(); MAX_OBSERVATIONS];
         let mut sightings = [None; MAX_OBSERVATIONS];
         let mut count = 0;
-        let (lat, lon) = (self.ins.solution().latitude, self.ins.solution().longitude);
+        // A fixed local frame for the screen's ground positions: east/north from the origin.
+        let origin_geo = crate::geodesy::ecef_to_geodetic(self.config.origin_ecef)?;
+        let (lat, lon) = (origin_geo.latitude_rad, origin_geo.longitude_rad);
+        let site_ecef = self.config.origin_ecef;
+        let m = &self.config.camera_to_body;
+        let mount: Mat3<F::Real> =
+            Mat3::from_rows([0, 1, 2].map(|i| m.row(i).to_array().map(real)));
         for obs in observations {
             let z = obs.z.map(real);
             let Ok(s) = self.landmarks.observe(
@@ -505,12 +513,16 @@ where
                 continue;
             };
             report.initialised += usize::from(s.initialised);
-            let reference = Vec3::new(
-                s.reference[0].to_f64(),
-                s.reference[1].to_f64(),
-                s.reference[2].to_f64(),
-            );
-            let g = ecef_to_enu(reference, lat, lon);
+            // The screen judges where this sighting puts the landmark on the ground now (a
+            // static landmark stays put, a moving one drifts), not the slot's fixed reference.
+            let Ok(g) = ray_terrain_intersection(&snap, &mount, z, real(obs.terrain_height_m))
+            else {
+                report.skipped += 1;
+                continue;
+            };
+            let g =
+                Vec3::new(g[0].to_f64(), g[1].to_f64(), g[2].to_f64()) + self.config.origin_ecef;
+            let g = ecef_to_enu(g - site_ecef, lat, lon);
             candidates[count] = LandmarkCandidate {
                 slot: s.slot,
                 ground_position: [g.x, g.y],
