@@ -19,7 +19,7 @@ use crate::expr::{self, Expr, Shape, Value};
 pub use crate::load::{parse_ron, ron_options};
 use crate::load::{LoadedBlock, Loader};
 use crate::model::*;
-use crate::schema::{self, Block, Gate, ModelFile, NoiseModel, ShapeName};
+use crate::schema::{self, Block, Gate, IntegritySettings, ModelFile, NoiseModel, ShapeName};
 use crate::source::{Loc, SourceFile, Text};
 use crate::units;
 
@@ -329,26 +329,96 @@ impl<'a> Resolver<'a> {
                 .help("set `filter: (rate_hz: 10.0)` with a rate in (0, 1000] Hz"),
             );
         }
+        self.check_integrity();
+    }
+
+    /// Check the integrity settings against exactly the ranges the runtime's
+    /// `IntegrityConfig::validate` accepts, so that a model that loads never emits an
+    /// `INTEGRITY` constant the runtime refuses. One diagnostic per offending field, at the
+    /// field's value when it is written in the model file.
+    fn check_integrity(&mut self) {
         let i = &self.model_file.integrity;
-        let prob_ok = |p: f64| p.is_finite() && p > 0.0 && p < 1.0;
-        let share_ok = |v: f64| (0.0..=1.0).contains(&v);
-        let positive = |v: f64| v.is_finite() && v > 0.0;
-        if !prob_ok(i.gnss_false_alarm)
-            || !prob_ok(i.missed_detection)
-            || !prob_ok(i.landmark_false_alarm)
-            || !share_ok(i.landmark_max_reject_share)
-            || !share_ok(i.gate_reject_share_alarm)
-            || !positive(i.horizontal_alert_limit_m)
-            || !positive(i.landmark_ground_sigma_m)
-            || i.landmark_window < 3
-        {
+        let d = IntegritySettings::default();
+        let ratios = [
+            (
+                "gnss_false_alarm",
+                i.gnss_false_alarm,
+                d.gnss_false_alarm,
+                RatioRange::Probability,
+            ),
+            (
+                "missed_detection",
+                i.missed_detection,
+                d.missed_detection,
+                RatioRange::Probability,
+            ),
+            (
+                "landmark_false_alarm",
+                i.landmark_false_alarm,
+                d.landmark_false_alarm,
+                RatioRange::Probability,
+            ),
+            (
+                "landmark_max_reject_share",
+                i.landmark_max_reject_share,
+                d.landmark_max_reject_share,
+                RatioRange::Share,
+            ),
+            (
+                "gate_reject_share_alarm",
+                i.gate_reject_share_alarm,
+                d.gate_reject_share_alarm,
+                RatioRange::Share,
+            ),
+            (
+                "horizontal_alert_limit_m",
+                i.horizontal_alert_limit_m,
+                d.horizontal_alert_limit_m,
+                RatioRange::Positive,
+            ),
+            (
+                "landmark_ground_sigma_m",
+                i.landmark_ground_sigma_m,
+                d.landmark_ground_sigma_m,
+                RatioRange::Positive,
+            ),
+        ];
+        // (field, value, least allowed, default, why the least).
+        let counts = [
+            ("gnss_min_satellites", i.gnss_min_satellites, 5, d.gnss_min_satellites,
+             "fault exclusion needs one satellite more than the four unknowns (position and clock)"),
+            ("landmark_min_track", i.landmark_min_track, 1, d.landmark_min_track,
+             "a track must have been seen before it is used"),
+            ("landmark_window", i.landmark_window, 3, d.landmark_window,
+             "the moving-object test fits a velocity to the track, which needs three frames"),
+        ];
+        let mut found = Vec::new();
+        for (field, value, default, range) in ratios {
+            if !range.allows(value) {
+                let range = range.text();
+                found.push((
+                    field,
+                    format!("integrity setting `{field}` is {value:?}; it must lie in {range}"),
+                    format!("set `integrity: ({field}: {default:?})` (the default) or another value in {range}"),
+                ));
+            }
+        }
+        for (field, value, least, default, why) in counts {
+            if value < least {
+                found.push((
+                    field,
+                    format!("integrity setting `{field}` is {value}; it must be at least {least}"),
+                    format!("{why}: set `integrity: ({field}: {default})` (the default) or any value >= {least}"),
+                ));
+            }
+        }
+        let model_loc = self.model_file.name.loc();
+        for (field, message, help) in found {
+            let loc = integrity_field_loc(model_loc.as_ref(), field).or_else(|| model_loc.clone());
             self.diags.push(
-                Diagnostic::new(
-                    "model::bad-integrity",
-                    "integrity probabilities must lie in (0, 1), shares in [0, 1], the alert limit and \
-                     ground sigma must be positive, and the landmark window at least 3",
-                )
-                .at(self.model_file.name.loc()),
+                Diagnostic::new("model::bad-integrity", message)
+                    .at(loc)
+                    .help(help),
             );
         }
     }
@@ -1755,4 +1825,78 @@ fn states_per_slot_of(block: &Block) -> usize {
             }
         })
         .sum()
+}
+
+/// The value ranges of the real-valued integrity settings, as the runtime checks them.
+#[derive(Clone, Copy)]
+enum RatioRange {
+    /// A probability of false alarm or missed detection: `(0, 0.5)` (above one half a test
+    /// is worse than a coin toss, and the runtime's quantile functions refuse it).
+    Probability,
+    /// A share of an epoch's measurements: `[0, 1]`.
+    Share,
+    /// A length (alert limit, ground sigma): positive and finite.
+    Positive,
+}
+
+impl RatioRange {
+    /// Whether `v` is in range (NaN and infinities never are).
+    fn allows(self, v: f64) -> bool {
+        v.is_finite()
+            && match self {
+                Self::Probability => v > 0.0 && v < 0.5,
+                Self::Share => (0.0..=1.0).contains(&v),
+                Self::Positive => v > 0.0,
+            }
+    }
+    /// The range as the diagnostics print it.
+    fn text(self) -> &'static str {
+        match self {
+            Self::Probability => "(0, 0.5)",
+            Self::Share => "[0, 1]",
+            Self::Positive => "(0, inf) (positive and finite)",
+        }
+    }
+}
+
+/// Where `field: value` of the model's `integrity: (...)` section is written, found in the text
+/// of the file that holds `model_loc` (the model's name). The schema keeps these settings as
+/// plain numbers, which carry no position, so the diagnostic finds the value by scanning the
+/// section; `None` when the field is not written there (it then has its default).
+fn integrity_field_loc(model_loc: Option<&Loc>, field: &str) -> Option<Loc> {
+    let file = &model_loc?.file;
+    let text = file.text.as_str();
+    let section = find_key(text, 0, "integrity")?;
+    let open = section + text[section..].find('(')?;
+    let key = find_key(text, open, field)?;
+    let colon = key + text[key..].find(':')?;
+    let value_start = colon + 1 + (text[colon + 1..].len() - text[colon + 1..].trim_start().len());
+    let value_len = text[value_start..]
+        .find(|c: char| c == ',' || c == ')' || c.is_whitespace())
+        .unwrap_or(text.len() - value_start);
+    Some(Loc {
+        file: file.clone(),
+        start: value_start,
+        end: value_start + value_len.max(1).min(text.len() - value_start),
+    })
+}
+
+/// Byte offset of the first `key` at or after `from` that stands as a whole identifier followed
+/// (after optional whitespace) by `:`, skipping `//` comments.
+fn find_key(text: &str, from: usize, key: &str) -> Option<usize> {
+    let ident = |c: char| c.is_ascii_alphanumeric() || c == '_';
+    let mut at = from;
+    while let Some(rel) = text.get(at..)?.find(key) {
+        let start = at + rel;
+        let end = start + key.len();
+        let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+        let in_comment = text[line_start..start].contains("//");
+        let before_ok = !text[..start].chars().next_back().is_some_and(ident);
+        let after = text[end..].trim_start();
+        if !in_comment && before_ok && after.starts_with(':') && !text[end..].starts_with(ident) {
+            return Some(start);
+        }
+        at = end;
+    }
+    None
 }

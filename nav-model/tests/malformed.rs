@@ -295,6 +295,85 @@ malformed!(missing_required_field, LANDMARKS, TACTICAL, |t| {
     )
 });
 
+/// The `filter:` line of tactical.ron, after which the integrity tests add their section.
+const FILTER_LINE: &str = "    filter: (rate_hz: 10.0, discretisation: SecondOrder),\n";
+
+/// tactical.ron with an `integrity: (...)` section holding `settings` (the shipped models
+/// leave every integrity threshold at its default).
+fn with_integrity(text: String, settings: &str) -> String {
+    replace_once(
+        text,
+        FILTER_LINE,
+        &format!("{FILTER_LINE}    integrity: (\n        {settings}\n    ),\n"),
+    )
+}
+
+// One test per rule of the runtime's `IntegrityConfig::validate`, which the loader mirrors.
+malformed!(integrity_probability_above_half, TACTICAL, TACTICAL, |t| {
+    with_integrity(t, "gnss_min_satellites: 6,\n        gnss_false_alarm: 0.6,")
+});
+malformed!(
+    integrity_probability_exactly_half,
+    TACTICAL,
+    TACTICAL,
+    |t| { with_integrity(t, "landmark_false_alarm: 0.5,") }
+);
+malformed!(integrity_probability_zero, TACTICAL, TACTICAL, |t| {
+    with_integrity(t, "missed_detection: 0.0,")
+});
+malformed!(integrity_probability_nan, TACTICAL, TACTICAL, |t| {
+    with_integrity(t, "gnss_false_alarm: NaN,")
+});
+malformed!(integrity_share_above_one, TACTICAL, TACTICAL, |t| {
+    with_integrity(t, "gate_reject_share_alarm: 1.5,")
+});
+malformed!(integrity_share_negative, TACTICAL, TACTICAL, |t| {
+    with_integrity(t, "landmark_max_reject_share: -0.1,")
+});
+malformed!(integrity_alert_limit_zero, TACTICAL, TACTICAL, |t| {
+    with_integrity(t, "horizontal_alert_limit_m: 0.0,")
+});
+malformed!(integrity_ground_sigma_infinite, TACTICAL, TACTICAL, |t| {
+    with_integrity(t, "landmark_ground_sigma_m: inf,")
+});
+malformed!(integrity_too_few_satellites, TACTICAL, TACTICAL, |t| {
+    with_integrity(t, "gnss_min_satellites: 4,")
+});
+malformed!(integrity_zero_track_length, TACTICAL, TACTICAL, |t| {
+    with_integrity(t, "landmark_min_track: 0,")
+});
+malformed!(integrity_short_window, TACTICAL, TACTICAL, |t| {
+    with_integrity(t, "landmark_window: 2,")
+});
+malformed!(integrity_several_fields, TACTICAL, TACTICAL, |t| {
+    with_integrity(
+        t,
+        "landmark_window: 1, gnss_min_satellites: 3,\n        missed_detection: 0.9,",
+    )
+});
+
+/// Every boundary value the runtime accepts loads: the loader is not stricter than the
+/// runtime.
+#[test]
+fn integrity_boundaries_load() {
+    let s = Scratch::new();
+    s.edit(TACTICAL, |t| {
+        with_integrity(
+            t,
+            "gnss_false_alarm: 0.4999, missed_detection: 1e-300, landmark_false_alarm: 1e-9,\n        \
+             gnss_min_satellites: 5, landmark_min_track: 1, landmark_window: 3,\n        \
+             landmark_max_reject_share: 0.0, gate_reject_share_alarm: 1.0, landmark_min_used: 0,\n        \
+             horizontal_alert_limit_m: 1e-6, landmark_ground_sigma_m: 1e-6,",
+        )
+    });
+    let p = s.path(TACTICAL);
+    let text = fs::read_to_string(&p).unwrap();
+    let model =
+        load_model_str(TACTICAL, &p, &text).unwrap_or_else(|d| panic!("{}", d.render_plain()));
+    assert_eq!(model.integrity.gnss_min_satellites, 5);
+    assert_eq!(model.integrity.gnss_false_alarm, 0.4999);
+}
+
 #[test]
 fn garbage_bytes() {
     let s = Scratch::new();

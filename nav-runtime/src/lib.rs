@@ -9,6 +9,18 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+/// `impl From<Source> for Target` wrapping each source error in its variant:
+/// `error_from!(Target: Variant(Source), ...)`.
+macro_rules! error_from {
+    ($target:ty: $($variant:ident($source:ty)),+ $(,)?) => {
+        $(impl From<$source> for $target {
+            fn from(e: $source) -> Self {
+                Self::$variant(e)
+            }
+        })+
+    };
+}
+
 pub mod math;
 
 pub mod camera;

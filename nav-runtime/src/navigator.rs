@@ -53,36 +53,15 @@ pub enum NavError {
     BadConfig,
 }
 
-impl From<InsError> for NavError {
-    fn from(e: InsError) -> Self {
-        Self::Ins(e)
-    }
-}
-impl From<FilterError> for NavError {
-    fn from(e: FilterError) -> Self {
-        Self::Filter(e)
-    }
-}
-impl From<GeodesyError> for NavError {
-    fn from(e: GeodesyError) -> Self {
-        Self::Geodesy(e)
-    }
-}
-impl From<GnssError> for NavError {
-    fn from(e: GnssError) -> Self {
-        Self::Gnss(e)
-    }
-}
-impl From<IntegrityError> for NavError {
-    fn from(e: IntegrityError) -> Self {
-        Self::Integrity(e)
-    }
-}
-impl From<LandmarkError> for NavError {
-    fn from(e: LandmarkError) -> Self {
-        Self::Landmark(e)
-    }
-}
+error_from!(
+    NavError:
+    Ins(InsError),
+    Filter(FilterError),
+    Geodesy(GeodesyError),
+    Gnss(GnssError),
+    Integrity(IntegrityError),
+    Landmark(LandmarkError),
+);
 
 impl core::fmt::Display for NavError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
@@ -196,6 +175,32 @@ pub struct Navigator<F: LandmarkFilter, const N: usize> {
     predicts: u64,
 }
 
+/// The filter inputs of INS solution `s`: its position as ECEF relative to `origin_ecef`, the
+/// nominal receiver `clock` (offset m, drift m/s).
+pub fn snapshot_of(
+    s: &NavSolution<f64>,
+    origin_ecef: Vec3<f64>,
+    clock: (f64, f64),
+) -> Result<NavSnapshot<f64>, GeodesyError> {
+    let r = geodetic_to_ecef(&Geodetic {
+        latitude_rad: s.latitude,
+        longitude_rad: s.longitude,
+        height_m: s.height,
+    })?;
+    Ok(NavSnapshot {
+        lat: s.latitude,
+        lon: s.longitude,
+        h: s.height,
+        v_n: s.velocity_enu.to_array(),
+        c_bn: s.c_bn.m,
+        f_b: s.specific_force_body.to_array(),
+        w_b: s.angular_rate_body.to_array(),
+        r_e: (r - origin_ecef).to_array(),
+        clk: clock.0,
+        clkd: clock.1,
+    })
+}
+
 fn real<T: Real>(v: f64) -> T {
     T::from_f64(v)
 }
@@ -275,25 +280,11 @@ where
 
     /// The INS solution as the filter's inputs (f64).
     pub fn snapshot(&self) -> Result<NavSnapshot<f64>, NavError> {
-        let s = self.ins.solution();
-        let r = geodetic_to_ecef(&Geodetic {
-            latitude_rad: s.latitude,
-            longitude_rad: s.longitude,
-            height_m: s.height,
-        })?;
-        let r_e = r - self.config.origin_ecef;
-        Ok(NavSnapshot {
-            lat: s.latitude,
-            lon: s.longitude,
-            h: s.height,
-            v_n: s.velocity_enu.to_array(),
-            c_bn: [0, 1, 2].map(|i| s.c_bn.row(i).to_array()),
-            f_b: s.specific_force_body.to_array(),
-            w_b: s.angular_rate_body.to_array(),
-            r_e: r_e.to_array(),
-            clk: self.clock.0,
-            clkd: self.clock.1,
-        })
+        Ok(snapshot_of(
+            &self.ins.solution(),
+            self.config.origin_ecef,
+            self.clock,
+        )?)
     }
 
     fn filter_snapshot(&self) -> Result<NavSnapshot<F::Real>, NavError> {

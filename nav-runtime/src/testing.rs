@@ -31,6 +31,8 @@ use crate::geodesy::rotation_enu_to_ecef;
 use crate::integrity::chi_square_upper_quantile;
 use crate::math::{Mat3, Real, Vec3};
 
+pub mod faults;
+
 /// SplitMix64 (Steele, Lea, Flood 2014): a tiny seeded generator for deterministic tests.
 #[derive(Clone, Debug)]
 pub struct SplitMix64 {
