@@ -24,6 +24,10 @@ mod common;
 
 use std::collections::HashMap;
 
+use common::dense::{
+    dense_discretise, dense_f_qc, dense_predict, dense_slot_reset, dense_update,
+    initial_dense_state, to_dmatrix, DenseState,
+};
 use common::{load, measurement_inputs, random_operating_point, OperatingPoint, VarValues};
 use nalgebra::{DMatrix, DVector};
 use nav_model::schema::Discretisation;
@@ -36,27 +40,6 @@ use rand_chacha::ChaCha8Rng;
 
 /// Relative tolerance of the brief.
 const TOLERANCE: f64 = 1e-9;
-
-/// A filter state: error-state estimate and covariance.
-#[derive(Clone, Debug)]
-struct State {
-    x: DVector<f64>,
-    p: DMatrix<f64>,
-}
-
-/// The model's initial state: zero estimate, diagonal covariance of the states' sigmas (unused
-/// landmark slots at their unused sigma).
-fn initial_state(model: &Model) -> State {
-    let n = model.n_states();
-    let mut p = DMatrix::zeros(n, n);
-    for s in &model.states {
-        p[(s.index, s.index)] = s.sigma * s.sigma;
-    }
-    State {
-        x: DVector::zeros(n),
-        p,
-    }
-}
 
 /// Everything one test needs: model, derivation (for numeric matrices), synthesis (programs).
 struct Fixture {
@@ -106,7 +89,7 @@ fn cov_index(name: &str) -> Option<(usize, usize)> {
 fn run(
     func: &FilterFunction,
     pattern: &Pattern,
-    state: &State,
+    state: &DenseState,
     extra: &VarValues,
 ) -> HashMap<String, f64> {
     let inputs: Vec<f64> = func
@@ -145,7 +128,7 @@ fn run(
 }
 
 /// Applies `new.x<i>` / `new.P<i>_<j>` outputs to a copy of `state`; absent ones are unchanged.
-fn apply(func: &FilterFunction, state: &State, outputs: &HashMap<String, f64>) -> State {
+fn apply(func: &FilterFunction, state: &DenseState, outputs: &HashMap<String, f64>) -> DenseState {
     let mut s = state.clone();
     for (name, &v) in outputs {
         let Some(rest) = name.strip_prefix("new.") else {
@@ -162,138 +145,6 @@ fn apply(func: &FilterFunction, state: &State, outputs: &HashMap<String, f64>) -
         }
     }
     s
-}
-
-// ---- the dense reference --------------------------------------------------------------------
-
-fn to_dmatrix(rows: &[Vec<f64>], cols: usize) -> DMatrix<f64> {
-    DMatrix::from_fn(rows.len(), cols, |i, j| rows[i][j])
-}
-
-/// Phi and Qd from numeric F and Q~ = G diag(q) G^T by `method`, written out here.
-fn dense_discretise(
-    method: Discretisation,
-    f: &DMatrix<f64>,
-    qc: &DMatrix<f64>,
-    dt: f64,
-) -> (DMatrix<f64>, DMatrix<f64>) {
-    let n = f.nrows();
-    let id = DMatrix::<f64>::identity(n, n);
-    let fdt = f * dt;
-    match method {
-        Discretisation::FirstOrder => (&id + &fdt, qc * dt),
-        Discretisation::SecondOrder => {
-            let phi = &id + &fdt + &fdt * &fdt * 0.5;
-            let qd = qc * dt + (f * qc + qc * f.transpose()) * (dt * dt / 2.0);
-            (phi, qd)
-        }
-        Discretisation::VanLoan => {
-            // Phi = sum_{k<=7} (F dt)^k / k!; Qd = sum_{k<7} dt^(k+1)/(k+1)! M_k,
-            // M_0 = Q~, M_k = F M_(k-1) + M_(k-1) F^T (nav-synth/src/step.rs).
-            let mut phi = id.clone();
-            let mut term = id;
-            let mut qd = DMatrix::zeros(n, n);
-            let mut m = qc.clone();
-            let mut coef = 1.0;
-            for k in 0..7 {
-                coef *= dt / (k + 1) as f64;
-                qd += &m * coef;
-                m = f * &m + &m * f.transpose();
-                term = &term * &fdt / (k + 1) as f64;
-                phi += &term;
-            }
-            (phi, qd)
-        }
-    }
-}
-
-/// Numeric F and Q~ at the operating point.
-fn dense_f_qc(fx: &Fixture, vals: &VarValues) -> (DMatrix<f64>, DMatrix<f64>) {
-    let n = fx.d.n;
-    let f = to_dmatrix(&vals.eval_matrix(&fx.d, &fx.d.f), n);
-    let g = to_dmatrix(&vals.eval_matrix(&fx.d, &fx.d.g), fx.d.noise.len());
-    let q = DMatrix::from_diagonal(&DVector::from_iterator(
-        fx.d.noise.len(),
-        fx.d.noise.iter().map(|c| c.spectral_density),
-    ));
-    let qc = &g * q * g.transpose();
-    (f, qc)
-}
-
-fn dense_predict(
-    method: Discretisation,
-    f: &DMatrix<f64>,
-    qc: &DMatrix<f64>,
-    dt: f64,
-    s: &State,
-) -> State {
-    let (phi, qd) = dense_discretise(method, f, qc, dt);
-    State {
-        x: &phi * &s.x,
-        p: &phi * &s.p * phi.transpose() + qd,
-    }
-}
-
-/// The outcome of an update: prior innovations and variances, joint NIS.
-struct Outcome {
-    innovation: Vec<f64>,
-    variance: Vec<f64>,
-    nis: f64,
-}
-
-/// Textbook sequential scalar EKF update over dense matrices.
-fn dense_update(
-    h: &DMatrix<f64>,
-    predicted: &[f64],
-    r: &[f64],
-    z: &[f64],
-    prior: &State,
-) -> (State, Outcome) {
-    let mut s = prior.clone();
-    let mut nis = 0.0;
-    let mut innovation = vec![];
-    let mut variance = vec![];
-    for k in 0..h.nrows() {
-        let hk = h.row(k).clone_owned();
-        innovation.push(z[k] - predicted[k] - (&hk * &prior.x)[0]);
-        variance.push((&hk * &prior.p * hk.transpose())[0] + r[k]);
-        let y = z[k] - predicted[k] - (&hk * &s.x)[0];
-        let sk = (&hk * &s.p * hk.transpose())[0] + r[k];
-        let gain = &s.p * hk.transpose() / sk;
-        s.x += &gain * y;
-        s.p -= &gain * gain.transpose() * sk;
-        s.p = (&s.p + s.p.transpose()) * 0.5;
-        nis += y * y / sk;
-    }
-    (
-        s,
-        Outcome {
-            innovation,
-            variance,
-            nis,
-        },
-    )
-}
-
-/// Dense slot reset: rows of the slot in T are `slot_rows` (3 x n, slot columns must be zero),
-/// the rest identity; P' = T P T^T + E added E^T, x' = T x.
-fn dense_slot_reset(
-    slot: &[usize],
-    slot_rows: &DMatrix<f64>,
-    added: &DMatrix<f64>,
-    s: &State,
-) -> State {
-    let n = s.x.len();
-    let mut t = DMatrix::<f64>::identity(n, n);
-    let mut e = DMatrix::<f64>::zeros(n, slot.len());
-    for (a, &i) in slot.iter().enumerate() {
-        t.set_row(i, &slot_rows.row(a));
-        e[(i, a)] = 1.0;
-    }
-    State {
-        x: &t * &s.x,
-        p: &t * &s.p * t.transpose() + &e * added * e.transpose(),
-    }
 }
 
 // ---- comparison -----------------------------------------------------------------------------
@@ -315,7 +166,12 @@ fn innovation_floor(z: f64, predicted: f64) -> f64 {
 
 /// Compares the IR result with the dense one; `prior` gives the rounding scale. Returns the
 /// worst |ir - dense| / (tolerance bound / TOLERANCE), i.e. the achieved relative error.
-fn compare_states(label: &str, prior: &State, ir: &State, dense: &State) -> Result<f64, String> {
+fn compare_states(
+    label: &str,
+    prior: &DenseState,
+    ir: &DenseState,
+    dense: &DenseState,
+) -> Result<f64, String> {
     let mut worst = 0.0f64;
     let mut track = |a: f64, b: f64, scale: f64| {
         let bound = a.abs().max(b.abs()).max(scale);
@@ -324,7 +180,7 @@ fn compare_states(label: &str, prior: &State, ir: &State, dense: &State) -> Resu
         }
     };
     let n = prior.x.len();
-    let sd = |s: &State, i: usize| s.p[(i, i)].abs().sqrt();
+    let sd = |s: &DenseState, i: usize| s.p[(i, i)].abs().sqrt();
     for i in 0..n {
         let scale = sd(prior, i).max(sd(dense, i));
         track(ir.x[i], dense.x[i], scale);
@@ -373,7 +229,7 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
     let method = model.filter.discretisation;
     let pattern = &fx.syn.structure.p;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut state = initial_state(model);
+    let mut state = initial_dense_state(model);
     let mut counts = Counts::default();
     let slot_block = model.slots.first().expect("tactical has landmark slots");
     for step in 0..steps {
@@ -382,7 +238,7 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
 
         // Predict.
         let dt = rng.random_range(0.01..0.2);
-        let (f, qc) = dense_f_qc(fx, &vals);
+        let (f, qc) = dense_f_qc(&fx.d, &vals);
         let dense = dense_predict(method, &f, &qc, dt, &state);
         let func = fx.function(&FunctionKind::Predict);
         let mut extra = vals.clone();
@@ -641,7 +497,7 @@ fn van_loan_series_matches_exact_discretisation() {
     let mut worst = (0.0f64, 0.0f64);
     for _ in 0..20 {
         let op = random_operating_point(&mut rng, &fx.model);
-        let (f, qc) = dense_f_qc(&fx, &step_values(&fx, &op));
+        let (f, qc) = dense_f_qc(&fx.d, &step_values(&fx, &op));
         let dt = rng.random_range(0.01..0.2);
         let (phi, qd) = dense_discretise(Discretisation::VanLoan, &f, &qc, dt);
         let phi_exact = (&f * dt).exp();
@@ -702,12 +558,12 @@ fn entries_outside_the_pattern_of_p_stay_zero() {
         outside.len()
     );
     let mut rng = ChaCha8Rng::seed_from_u64(0xc105_ed00);
-    let mut state = initial_state(model);
+    let mut state = initial_dense_state(model);
     let slot_block = &model.slots[0];
     for step in 0..300 {
         let op = random_operating_point(&mut rng, model);
         let vals = step_values(&fx, &op);
-        let (f, qc) = dense_f_qc(&fx, &vals);
+        let (f, qc) = dense_f_qc(&fx.d, &vals);
         state = dense_predict(
             model.filter.discretisation,
             &f,
@@ -769,7 +625,7 @@ fn entries_outside_the_pattern_of_p_stay_zero() {
 fn state_comparison_rejects_small_differences() {
     let n = 4;
     let p = DMatrix::from_fn(n, n, |i, j| if i == j { 4.0 + i as f64 } else { 0.3 });
-    let s = State {
+    let s = DenseState {
         x: DVector::from_element(n, 0.5),
         p,
     };

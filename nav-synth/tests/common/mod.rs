@@ -7,6 +7,8 @@
 //! silenced for this module only.
 #![allow(dead_code)]
 
+pub mod dense;
+
 use std::collections::HashMap;
 use std::f64::consts::PI;
 
