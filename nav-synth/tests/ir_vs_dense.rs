@@ -28,12 +28,12 @@ use common::dense::{
     dense_discretise, dense_f_qc, dense_predict, dense_slot_reset, dense_update,
     initial_dense_state, to_dmatrix, DenseState,
 };
+use common::ir::{apply_ir, run_ir};
 use common::{load, measurement_inputs, random_operating_point, OperatingPoint, VarValues};
 use nalgebra::{DMatrix, DVector};
 use nav_model::schema::Discretisation;
 use nav_model::Model;
 use nav_synth::derive::{derive, Derivation};
-use nav_synth::structure::Pattern;
 use nav_synth::{synthesize, FilterFunction, FunctionKind, SynthOptions, Synthesis};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -69,83 +69,6 @@ impl Fixture {
 }
 
 // ---- the IR side ----------------------------------------------------------------------------
-
-/// Parses `x<i>`.
-fn state_index(name: &str) -> Option<usize> {
-    name.strip_prefix('x')
-        .filter(|r| r.bytes().all(|b| b.is_ascii_digit()))
-        .and_then(|r| r.parse().ok())
-}
-
-/// Parses `P<i>_<j>`.
-fn cov_index(name: &str) -> Option<(usize, usize)> {
-    let (i, j) = name.strip_prefix('P')?.split_once('_')?;
-    Some((i.parse().ok()?, j.parse().ok()?))
-}
-
-/// Runs one filter function on `state` with the other inputs from `extra` (by the names of
-/// `docs/filter-ir.md`); returns the outputs by name. Panics on an input it cannot name, on a
-/// covariance input with i > j or outside the structural pattern.
-fn run(
-    func: &FilterFunction,
-    pattern: &Pattern,
-    state: &DenseState,
-    extra: &VarValues,
-) -> HashMap<String, f64> {
-    let inputs: Vec<f64> = func
-        .program
-        .inputs
-        .iter()
-        .map(|input| {
-            let name = input.name.as_str();
-            if let Some(i) = state_index(name) {
-                state.x[i]
-            } else if let Some((i, j)) = cov_index(name) {
-                assert!(
-                    i <= j && pattern.get(i, j),
-                    "{}: reads {name}, outside the upper pattern of P",
-                    func.name
-                );
-                state.p[(i, j)]
-            } else {
-                *extra
-                    .0
-                    .get(name)
-                    .unwrap_or_else(|| panic!("{}: no value for input `{name}`", func.name))
-            }
-        })
-        .collect();
-    let out = func
-        .program
-        .interpret(&inputs)
-        .unwrap_or_else(|e| panic!("{}: {e}", func.name));
-    func.program
-        .outputs
-        .iter()
-        .map(|o| o.name.clone())
-        .zip(out)
-        .collect()
-}
-
-/// Applies `new.x<i>` / `new.P<i>_<j>` outputs to a copy of `state`; absent ones are unchanged.
-fn apply(func: &FilterFunction, state: &DenseState, outputs: &HashMap<String, f64>) -> DenseState {
-    let mut s = state.clone();
-    for (name, &v) in outputs {
-        let Some(rest) = name.strip_prefix("new.") else {
-            continue;
-        };
-        if let Some(i) = state_index(rest) {
-            s.x[i] = v;
-        } else if let Some((i, j)) = cov_index(rest) {
-            assert!(i <= j, "{}: writes {name} below the diagonal", func.name);
-            s.p[(i, j)] = v;
-            s.p[(j, i)] = v;
-        } else {
-            panic!("{}: unknown output {name}", func.name);
-        }
-    }
-    s
-}
 
 // ---- comparison -----------------------------------------------------------------------------
 
@@ -243,7 +166,7 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
         let func = fx.function(&FunctionKind::Predict);
         let mut extra = vals.clone();
         extra.0.insert("dt".into(), dt);
-        let ir = apply(func, &state, &run(func, pattern, &state, &extra));
+        let ir = apply_ir(func, &state, &run_ir(func, pattern, &state, &extra));
         let e = compare_states(&format!("step {step} predict"), &state, &ir, &dense)
             .unwrap_or_else(|e| panic!("{e}"));
         counts.worst_relative = counts.worst_relative.max(e);
@@ -296,7 +219,7 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
             );
             let dense = dense_slot_reset(&slot, &j, &(&jn * jn.transpose()), &state);
             let func = fx.function(&FunctionKind::InitMapBuilding { block: 0, slot: k });
-            let ir = apply(func, &state, &run(func, pattern, &state, &ivals));
+            let ir = apply_ir(func, &state, &run_ir(func, pattern, &state, &ivals));
             let e = compare_states(&format!("step {step} {}", func.name), &state, &ir, &dense)
                 .unwrap_or_else(|e| panic!("{e}"));
             counts.worst_relative = counts.worst_relative.max(e);
@@ -310,7 +233,7 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
             let func = fx.function(&FunctionKind::InitMapBased { block: 0, slot: k });
             let mut extra = VarValues::default();
             extra.0.insert("sigma_map".into(), sigma_map);
-            let ir = apply(func, &state, &run(func, pattern, &state, &extra));
+            let ir = apply_ir(func, &state, &run_ir(func, pattern, &state, &extra));
             let e = compare_states(&format!("step {step} {}", func.name), &state, &ir, &dense)
                 .unwrap_or_else(|e| panic!("{e}"));
             counts.worst_relative = counts.worst_relative.max(e);
@@ -324,10 +247,10 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
             ));
             let dense = dense_slot_reset(&slot, &zero_rows, &added, &state);
             let func = fx.function(&FunctionKind::Drop { block: 0, slot: k });
-            let ir = apply(
+            let ir = apply_ir(
                 func,
                 &state,
-                &run(func, pattern, &state, &VarValues::default()),
+                &run_ir(func, pattern, &state, &VarValues::default()),
             );
             let e = compare_states(&format!("step {step} {}", func.name), &state, &ir, &dense)
                 .unwrap_or_else(|e| panic!("{e}"));
@@ -367,8 +290,8 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
             for (k, &zk) in z.iter().enumerate() {
                 mvals.0.insert(format!("z.{k}"), zk);
             }
-            let outs = run(func, pattern, &state, &mvals);
-            let ir = apply(func, &state, &outs);
+            let outs = run_ir(func, pattern, &state, &mvals);
+            let ir = apply_ir(func, &state, &outs);
             let label = format!("step {step} {}", func.name);
             let e = compare_states(&label, &state, &ir, &dense).unwrap_or_else(|e| panic!("{e}"));
             counts.worst_relative = counts.worst_relative.max(e);

@@ -10,4 +10,6 @@ mod synth_fixtures;
 // Not every test binary uses the dense reference.
 #[allow(unused_imports)]
 pub use synth_fixtures::dense::*;
+#[allow(unused_imports)]
+pub use synth_fixtures::ir::*;
 pub use synth_fixtures::*;

@@ -4,8 +4,8 @@
 use std::collections::HashMap;
 
 use common::{
-    dense_f_qc, dense_predict, dense_slot_reset, dense_update, initial_dense_state,
-    measurement_inputs, random_operating_point, to_dmatrix, DenseOutcome, DenseState,
+    apply_ir, dense_f_qc, dense_predict, dense_slot_reset, dense_update, initial_dense_state,
+    measurement_inputs, random_operating_point, run_ir, to_dmatrix, DenseOutcome, DenseState,
     OperatingPoint, VarValues,
 };
 use nalgebra::{DMatrix, DVector};
@@ -104,70 +104,6 @@ fn bits(filter: &gen::Filter) -> Vec<u64> {
 }
 
 // ---- the IR side ----------------------------------------------------------------------------
-
-/// Parses `x<i>`.
-fn state_index(name: &str) -> Option<usize> {
-    name.strip_prefix('x')
-        .filter(|r| !r.is_empty() && r.bytes().all(|b| b.is_ascii_digit()))
-        .and_then(|r| r.parse().ok())
-}
-
-/// Parses `P<i>_<j>`.
-fn cov_entry(name: &str) -> Option<(usize, usize)> {
-    let (i, j) = name.strip_prefix('P')?.split_once('_')?;
-    Some((i.parse().ok()?, j.parse().ok()?))
-}
-
-/// Runs `func` by the IR interpreter on `state` plus the named `extra` inputs.
-fn run_ir(func: &FilterFunction, state: &DenseState, extra: &VarValues) -> HashMap<String, f64> {
-    let inputs: Vec<f64> = func
-        .program
-        .inputs
-        .iter()
-        .map(|input| {
-            let name = input.name.as_str();
-            if let Some(i) = state_index(name) {
-                state.x[i]
-            } else if let Some((i, j)) = cov_entry(name) {
-                state.p[(i, j)]
-            } else {
-                *extra
-                    .0
-                    .get(name)
-                    .unwrap_or_else(|| panic!("{}: no value for input `{name}`", func.name))
-            }
-        })
-        .collect();
-    let out = func
-        .program
-        .interpret(&inputs)
-        .unwrap_or_else(|e| panic!("{}: {e}", func.name));
-    func.program
-        .outputs
-        .iter()
-        .map(|o| o.name.clone())
-        .zip(out)
-        .collect()
-}
-
-/// Stores the IR's `new.*` outputs into a copy of `state`.
-fn apply_ir(state: &DenseState, outputs: &HashMap<String, f64>) -> DenseState {
-    let mut s = state.clone();
-    for (name, &v) in outputs {
-        let Some(rest) = name.strip_prefix("new.") else {
-            continue;
-        };
-        if let Some(i) = state_index(rest) {
-            s.x[i] = v;
-        } else if let Some((i, j)) = cov_entry(rest) {
-            s.p[(i, j)] = v;
-            s.p[(j, i)] = v;
-        } else {
-            panic!("unknown IR output {name}");
-        }
-    }
-    s
-}
 
 /// The IR's commit rule for an update (docs/filter-ir.md): NIS finite and within the gate and
 /// every new value finite.
@@ -369,8 +305,8 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Summary {
         let func = fx.function(&FunctionKind::Predict);
         let mut extra = vals.clone();
         extra.0.insert("dt".into(), dt);
-        let ir = apply_ir(&prior, &run_ir(func, &prior, &extra));
-        free_ir = apply_ir(&free_ir, &run_ir(func, &free_ir, &extra));
+        let ir = apply_ir(func, &prior, &run_ir(func, &fx.syn.structure.p, &prior, &extra));
+        free_ir = apply_ir(func, &free_ir, &run_ir(func, &fx.syn.structure.p, &free_ir, &extra));
         Check {
             label: format!("step {step} predict"),
             prior: &prior,
@@ -453,8 +389,8 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Summary {
         };
         if let Some((dense, kind, extra)) = slot_call {
             let func = fx.function(&kind);
-            let ir = apply_ir(&prior, &run_ir(func, &prior, &extra));
-            free_ir = apply_ir(&free_ir, &run_ir(func, &free_ir, &extra));
+            let ir = apply_ir(func, &prior, &run_ir(func, &fx.syn.structure.p, &prior, &extra));
+            free_ir = apply_ir(func, &free_ir, &run_ir(func, &fx.syn.structure.p, &free_ir, &extra));
             Check {
                 label: format!("step {step} {}", func.name),
                 prior: &prior,
@@ -558,15 +494,15 @@ fn update_step(
     for (k, &zk) in z.iter().enumerate() {
         mvals.0.insert(format!("z.{k}"), zk);
     }
-    let ir_out = run_ir(func, &prior, &mvals);
+    let ir_out = run_ir(func, &fx.syn.structure.p, &prior, &mvals);
     let ir = if ir_commits(&ir_out, gate) {
-        apply_ir(&prior, &ir_out)
+        apply_ir(func, &prior, &ir_out)
     } else {
         prior.clone()
     };
-    let free_out = run_ir(func, free_ir, &mvals);
+    let free_out = run_ir(func, &fx.syn.structure.p, free_ir, &mvals);
     if ir_commits(&free_out, gate) {
-        *free_ir = apply_ir(free_ir, &free_out);
+        *free_ir = apply_ir(func, free_ir, &free_out);
     }
 
     let label = format!("step {step} {}", m.name);

@@ -8,6 +8,7 @@
 #![allow(dead_code)]
 
 pub mod dense;
+pub mod ir;
 
 use std::collections::HashMap;
 use std::f64::consts::PI;
