@@ -90,6 +90,8 @@ fn simulate_flies_the_demo_and_reports_errors_cleanly() {
         "models/tactical.ron",
         "--scenario",
         "scenarios/tactical-demo.ron",
+        "--runs",
+        "3",
         "--out",
         &out_arg,
     ]);
@@ -98,11 +100,66 @@ fn simulate_flies_the_demo_and_reports_errors_cleanly() {
         "final horizontal error (m)",
         "error at 10 km (% of distance)",
         "GNSS epochs",
+        "spoofed pseudoranges refused",
+        "Monte Carlo batch:",
+        "runs (seeds)                           3 (2002..=2004)",
+        "ANEES (4 dof, after 0 s)",
+        "runs detecting the spoofing",
     ] {
         assert!(out.stdout.contains(needle), "{needle}: {}", out.stdout);
     }
     let csv = std::fs::read_to_string(out_dir.join("samples.csv")).expect("samples.csv");
     assert!(csv.lines().count() > 2900, "one line per 10 Hz step");
+    let batch = std::fs::read_to_string(out_dir.join("batch.csv")).expect("batch.csv");
+    assert_eq!(batch.lines().count(), csv.lines().count());
+    for plot in [
+        "track",
+        "error",
+        "nees",
+        "error_vs_distance",
+        "anees",
+        "rms_error",
+        "sparsity_f",
+        "sparsity_h",
+        "sparsity_p",
+    ] {
+        for ext in ["png", "svg"] {
+            let path = out_dir.join(format!("{plot}.{ext}"));
+            let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(
+                bytes.len() > 1000,
+                "{} is {} bytes",
+                path.display(),
+                bytes.len()
+            );
+        }
+    }
+
+    // An impossible scenario is refused before anything flies, naming the field and the fix.
+    let impossible = dir.path().join("impossible.ron");
+    let text =
+        std::fs::read_to_string(navsynth_tests::repo_root().join("scenarios/tactical-demo.ron"))
+            .expect("scenario")
+            .replace(
+                "rate_hz: 10.0,\n        track_lifetime_s",
+                "rate_hz: -10.0,\n        track_lifetime_s",
+            );
+    assert!(text.contains("rate_hz: -10.0"), "the edit took");
+    std::fs::write(&impossible, text).expect("write");
+    let impossible_arg = impossible.to_string_lossy().into_owned();
+    let out = navsynth(&[
+        "simulate",
+        "--model",
+        "models/tactical.ron",
+        "--scenario",
+        &impossible_arg,
+    ]);
+    assert_eq!(out.code, 1, "{}", out.stdout);
+    assert!(
+        out.stderr.contains("camera.rate_hz") && !out.stdout.contains("simulated"),
+        "{}",
+        out.stderr
+    );
 
     let other = dir.path().join("other.ron");
     let text = std::fs::read_to_string(navsynth_tests::repo_root().join("models/tactical.ron"))

@@ -229,11 +229,12 @@ fn generated_filter_is_a_landmark_filter_the_manager_can_drive() {
             .unwrap_or_else(|| panic!("the model has no parameter `{name}`"))
     };
     let constants = format!(
-        "const SIGMA_IMAGE: f64 = {:?};\nconst SIGMA_TERRAIN: f64 = {:?};\nconst ALERT_LIMIT_M: f64 = {:?};\nconst LANDMARK_WINDOW: u32 = {};\n\n",
+        "const SIGMA_IMAGE: f64 = {:?};\nconst SIGMA_TERRAIN: f64 = {:?};\nconst ALERT_LIMIT_M: f64 = {:?};\nconst LANDMARK_WINDOW: u32 = {};\nconst GROUND_SIGMA_M: f64 = {:?};\n\n",
         parameter("sigma_px") / parameter("focal_px"),
         parameter("sigma_terrain"),
         model.integrity.horizontal_alert_limit_m,
         model.integrity.landmark_window,
+        model.integrity.landmark_ground_sigma_m,
     );
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("filter");

@@ -298,9 +298,14 @@ malformed!(missing_required_field, LANDMARKS, TACTICAL, |t| {
 /// The `filter:` line of tactical.ron, after which the integrity tests add their section.
 const FILTER_LINE: &str = "    filter: (rate_hz: 10.0, discretisation: SecondOrder),\n";
 
-/// tactical.ron with an `integrity: (...)` section holding `settings` (the shipped models
-/// leave every integrity threshold at its default).
+/// The shipped model's own `integrity:` line (it sets only the ground sigma), which the
+/// integrity tests replace with theirs.
+const SHIPPED_INTEGRITY_LINE: &str = "    integrity: (landmark_ground_sigma_m: 1.0),\n";
+
+/// tactical.ron with its `integrity: (...)` section replaced by one holding `settings` (every
+/// other threshold at its default).
 fn with_integrity(text: String, settings: &str) -> String {
+    let text = replace_once(text, SHIPPED_INTEGRITY_LINE, "");
     replace_once(
         text,
         FILTER_LINE,

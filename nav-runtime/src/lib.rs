@@ -30,8 +30,10 @@ pub mod gnss;
 pub mod ins;
 pub mod integrity;
 pub mod landmarks;
+pub mod log;
 pub mod navigator;
 pub mod packed;
 pub mod quat;
+pub mod replay;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;

@@ -145,6 +145,22 @@ pub struct GnssReport {
     pub accepted: usize,
     /// Rejected by the gate.
     pub rejected: usize,
+    /// The PRNs excluded by fault detection: bit `prn` set (PRNs 1 to 63).
+    pub excluded_prns: u64,
+    /// The PRNs whose pseudorange the gate rejected, same encoding.
+    pub rejected_prns: u64,
+}
+
+impl GnssReport {
+    /// Whether satellite `prn` was excluded or its pseudorange rejected in this epoch.
+    pub fn refused(&self, prn: u8) -> bool {
+        (self.excluded_prns | self.rejected_prns) & prn_bit(prn) != 0
+    }
+}
+
+/// Bit `prn` of a PRN mask (zero for PRNs that do not fit).
+fn prn_bit(prn: u8) -> u64 {
+    1u64.checked_shl(u32::from(prn)).unwrap_or(0)
 }
 
 /// What one camera frame did.
@@ -250,6 +266,11 @@ where
     /// The nominal (corrected) navigation solution.
     pub fn solution(&self) -> NavSolution<f64> {
         self.ins.solution()
+    }
+
+    /// The INS's sensor compensation (the biases and scale factors estimated so far).
+    pub fn compensation(&self) -> crate::ins::SensorCompensation<f64> {
+        *self.ins.compensation()
     }
 
     /// The nominal receiver clock (offset m, drift m/s).
@@ -406,11 +427,12 @@ where
         };
         report.fault_detected = fde.is_some_and(|r| r.fault_detected);
         for (j, &k) in which[..report.predicted].iter().enumerate() {
+            let obs = &observations[k];
             if fde.is_some_and(|r| !r.usable(j)) {
                 report.excluded += 1;
+                report.excluded_prns |= prn_bit(obs.satellite.prn);
                 continue;
             }
-            let obs = &observations[k];
             let (rx, _, _) = self.receiver()?;
             let p = predict_measurement(&rx, &obs.satellite, &self.config.prediction)?;
             let r_sat = rx.position_ecef_m + p.line_of_sight_ecef.scale(p.geometric_range_m)
@@ -428,6 +450,7 @@ where
                 self.close_loop()?;
             } else {
                 report.rejected += 1;
+                report.rejected_prns |= prn_bit(obs.satellite.prn);
             }
             if let Some(rate) = obs.pseudorange_rate_mps {
                 let (rx, _, _) = self.receiver()?;
@@ -475,7 +498,11 @@ where
             return Err(NavError::TooMany);
         }
         let mut report = FrameReport::default();
-        let _ = self.landmarks.expire_stale(&mut self.filter)?;
+        // A recycled slot starts a new track: its screening history belongs to the old one.
+        let freed = self.landmarks.expire_stale(&mut self.filter)?;
+        for slot in (0..N.min(64)).filter(|i| freed & (1u64 << i) != 0) {
+            self.screen.forget(slot);
+        }
         self.landmarks.begin_frame();
         let snap = self.filter_snapshot()?;
         let inputs = F::Inputs::from(&snap);
@@ -504,6 +531,11 @@ where
                 continue;
             };
             report.initialised += usize::from(s.initialised);
+            if s.initialised {
+                // A new landmark in this slot (its previous track may have ended without
+                // expiring, e.g. banned or dropped): judge it on its own history only.
+                self.screen.forget(s.slot);
+            }
             // The screen judges where this sighting puts the landmark on the ground now (a
             // static landmark stays put, a moving one drifts), not the slot's fixed reference.
             let Ok(g) = ray_terrain_intersection(&snap, &mount, z, real(obs.terrain_height_m))

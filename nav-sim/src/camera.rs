@@ -502,6 +502,7 @@ pub(crate) mod tests {
                 density,
                 map_sigma_m: 0.0,
                 mode: MapMode::MapBuilding,
+                map_share: 1.0,
             },
             Terrain::Flat { height_m: 0.0 },
             origin(),
@@ -647,6 +648,7 @@ pub(crate) mod tests {
                 density: Density::PerKm2(400.0),
                 map_sigma_m: 2.0,
                 mode: MapMode::KnownMap,
+                map_share: 1.0,
             },
             Terrain::Undulating {
                 base_height_m: 300.0,

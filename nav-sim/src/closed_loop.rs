@@ -4,13 +4,15 @@
 //! step.
 
 use nav_runtime::camera::Pixel;
-use nav_runtime::filter::{GnssFilter, InsErrorFilter, LandmarkFilter, NavSnapshot};
+use nav_runtime::filter::{
+    ErrorStateFilter, GnssFilter, InsErrorFilter, LandmarkFilter, NavSnapshot,
+};
 use nav_runtime::geodesy::{
     ecef_to_geodetic, geodetic_to_ecef, meridian_radius, prime_vertical_radius, Geodetic,
 };
 use nav_runtime::integrity::IntegrityConfig;
 use nav_runtime::landmarks::ray_terrain_intersection;
-use nav_runtime::landmarks::{LandmarkMode, NoMap};
+use nav_runtime::landmarks::{LandmarkMode, MapEntry};
 use nav_runtime::math::Vec3;
 use nav_runtime::navigator::{
     GnssObservation, ImageObservation, Navigator, NavigatorConfig, MAX_OBSERVATIONS,
@@ -18,7 +20,8 @@ use nav_runtime::navigator::{
 
 use crate::camera::mount_matrix;
 use crate::filters;
-use crate::metrics::{horizontal_error_m, percent_of_distance};
+use crate::integrity_score::IntegrityScore;
+use crate::metrics::{horizontal_error_m, normalized_squared_error, percent_of_distance};
 use crate::scenario::{MapMode, Scenario};
 use crate::stream::{SensorEvent, SensorStream};
 use crate::{SensorProfile, SimError};
@@ -63,10 +66,20 @@ pub struct Sample {
     pub time_s: f64,
     /// Distance flown, m.
     pub distance_m: f64,
+    /// True horizontal position (east, north) relative to the start, m.
+    pub truth_en_m: (f64, f64),
     /// Horizontal position error (east, north), m, estimate - truth.
     pub error_en_m: (f64, f64),
-    /// Filter horizontal sigma, m.
+    /// Horizontal velocity error (east, north), m/s, estimate - truth.
+    pub velocity_error_en_mps: (f64, f64),
+    /// Filter horizontal sigma, m: `sqrt(sigma_east^2 + sigma_north^2)`.
     pub sigma_h_m: f64,
+    /// Filter sigma of the east and north position errors, m.
+    pub sigma_en_m: (f64, f64),
+    /// NEES of the horizontal position and velocity errors against the filter's covariance of
+    /// its four states (chi-square with 4 dof for a consistent filter); `None` when that
+    /// covariance block is not positive definite.
+    pub nees: Option<f64>,
     /// GNSS measurements were available at the last epoch.
     pub gnss: bool,
     /// Landmark slots in use.
@@ -94,6 +107,8 @@ pub struct Run {
     pub landmark_initialised: usize,
     /// Tracks banned as moving.
     pub landmark_banned: usize,
+    /// The integrity monitor's decisions scored against the injected faults.
+    pub integrity: IntegrityScore,
 }
 
 impl Run {
@@ -182,23 +197,119 @@ impl Run {
             "{:<34} {:>12}",
             "tracks banned as moving", self.landmark_banned
         );
+        let nees: Vec<f64> = self.samples.iter().filter_map(|s| s.nees).collect();
+        if !nees.is_empty() {
+            let _ = writeln!(
+                t,
+                "{:<34} {:>12.2}",
+                "mean NEES (4 dof: E,N pos+vel)",
+                nees.iter().sum::<f64>() / nees.len() as f64
+            );
+        }
+        if let Some(last) = self.samples.last() {
+            let _ = writeln!(
+                t,
+                "{:<34} {:>12.2}",
+                "final error / sigma (horizontal)",
+                libm::hypot(last.error_en_m.0, last.error_en_m.1) / last.sigma_h_m
+            );
+        }
+        let i = &self.integrity;
+        let pct = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{:.1} %", 100.0 * v));
+        if i.spoofed > 0 {
+            let _ = writeln!(
+                t,
+                "{:<34} {:>12}",
+                "spoofed pseudoranges refused",
+                format!("{} / {}", i.spoofed_refused, i.spoofed)
+            );
+            let _ = writeln!(
+                t,
+                "{:<34} {:>12}",
+                format!(
+                    "  of those > {:.0} m",
+                    crate::integrity_score::SPOOF_DETECTABLE_M
+                ),
+                format!(
+                    "{} / {}",
+                    i.spoofed_detectable_refused, i.spoofed_detectable
+                )
+            );
+            let first = match (i.first_spoof_refusal_s, i.spoof_error_at_refusal_m) {
+                (Some(t), Some(e)) => format!("{t:.0} s, {e:.1} m"),
+                _ => "never".into(),
+            };
+            let _ = writeln!(
+                t,
+                "{:<34} {:>12}",
+                "first spoof refusal (time, error)", first
+            );
+        }
+        let _ = writeln!(
+            t,
+            "{:<34} {:>12}",
+            "healthy excluded / gated (rate)",
+            format!(
+                "{} / {} ({})",
+                i.healthy_excluded,
+                i.healthy_rejected,
+                pct(i.false_exclusion_rate())
+            )
+        );
+        let tr = i.track_rates();
+        if tr.moving + tr.fixed > 0 {
+            let _ = writeln!(
+                t,
+                "{:<34} {:>12}",
+                "moving tracks banned",
+                format!(
+                    "{} / {} ({})",
+                    tr.moving_banned,
+                    tr.moving,
+                    pct(tr.detection_rate())
+                )
+            );
+            let _ = writeln!(
+                t,
+                "{:<34} {:>12}",
+                "static tracks banned",
+                format!(
+                    "{} / {} ({})",
+                    tr.fixed_banned,
+                    tr.fixed,
+                    pct(tr.false_alarm_rate())
+                )
+            );
+        }
         t
     }
 
-    /// The samples as CSV (`time_s,distance_m,error_east_m,error_north_m,sigma_h_m,gnss,slots`).
+    /// The samples as CSV, one row per filter step: time, distance, true east/north (m from
+    /// the start), position and velocity errors, horizontal sigma, NEES (empty when undefined),
+    /// GNSS in use, landmark slots in use.
     pub fn csv(&self) -> String {
         use std::fmt::Write as _;
-        let mut t =
-            String::from("time_s,distance_m,error_east_m,error_north_m,sigma_h_m,gnss,slots\n");
+        let mut t = String::from(
+            "time_s,distance_m,truth_east_m,truth_north_m,error_east_m,error_north_m,\
+             velocity_error_east_mps,velocity_error_north_mps,sigma_east_m,sigma_north_m,sigma_h_m,nees,gnss,slots\n",
+        );
         for s in &self.samples {
+            let nees = s.nees.map_or(String::new(), |n| format!("{n:.3}"));
             let _ = writeln!(
                 t,
-                "{:.2},{:.1},{:.4},{:.4},{:.4},{},{}",
+                "{:.2},{:.1},{:.2},{:.2},{:.4},{:.4},{:.5},{:.5},{:.4},{:.4},{:.4},{},{},{}",
                 s.time_s,
                 s.distance_m,
+                s.truth_en_m.0,
+                s.truth_en_m.1,
                 s.error_en_m.0,
                 s.error_en_m.1,
+                s.velocity_error_en_mps.0,
+                s.velocity_error_en_mps.1,
+                s.sigma_en_m.0,
+                s.sigma_en_m.1,
                 s.sigma_h_m,
+                nees,
                 u8::from(s.gnss),
                 s.slots_in_use
             );
@@ -224,7 +335,7 @@ pub fn run(
                 seed,
                 f::Filter::new(),
                 f::INTEGRITY,
-                [f::idx::X1, f::idx::X2],
+                [f::idx::X1, f::idx::X2, f::idx::X3, f::idx::X4],
                 (f::idx::DR1_1, 3),
             )
         }};
@@ -234,6 +345,27 @@ pub fn run(
         FilterClass::Tactical => with!(tactical),
         FilterClass::Mems => with!(mems),
     }
+}
+
+/// The filter's sigma of state `i` (NaN when out of range).
+fn sigma_of<F: ErrorStateFilter<Real = f64>>(filter: &F, i: usize) -> f64 {
+    filter.covariance(i, i).map_or(f64::NAN, f64::sqrt)
+}
+
+/// NEES of the horizontal position and velocity `error` (east, north position; east, north
+/// velocity) against the filter's covariance of `states` (the same four quantities).
+fn horizontal_nees<F: ErrorStateFilter<Real = f64>>(
+    filter: &F,
+    states: &[usize; 4],
+    error: [f64; 4],
+) -> Option<f64> {
+    let mut cov = [0.0; 16];
+    for (a, &i) in states.iter().enumerate() {
+        for (b, &j) in states.iter().enumerate() {
+            cov[4 * a + b] = filter.covariance(i, j)?;
+        }
+    }
+    normalized_squared_error(&error, &cov).ok()
 }
 
 /// The scenario's terrain as a terrain model over geodetic positions (the same east/north grid
@@ -272,7 +404,7 @@ fn run_with<F, const N: usize>(
     seed: u64,
     filter: F,
     integrity: IntegrityConfig,
-    position_states: [usize; 2],
+    horizontal_states: [usize; 4],
     landmark_states: (usize, usize),
 ) -> Result<Run, SimError>
 where
@@ -293,10 +425,10 @@ where
     let (mount, mode) = match &scenario.camera {
         Some(c) => (
             mount_matrix(c.mount_roll_deg, c.mount_pitch_deg, c.mount_yaw_deg),
-            match scenario.landmarks.as_ref().map(|l| l.mode) {
-                Some(MapMode::KnownMap) => LandmarkMode::Combined,
-                _ => LandmarkMode::MapBuilding,
-            },
+            scenario
+                .landmarks
+                .as_ref()
+                .map_or(LandmarkMode::MapBuilding, |l| l.mode.landmark_mode()),
         ),
         None => (
             nav_runtime::math::Mat3::identity(),
@@ -314,13 +446,14 @@ where
         camera_to_body: mount,
         max_unseen_frames: 5,
         landmark_states: Some(landmark_states),
-        position_states,
+        position_states: [horizontal_states[0], horizontal_states[1]],
         screen_landmarks: true,
     };
     let mut nav: Navigator<F, N> = Navigator::new(&alignment.ins_init, filter, config, (0.0, 0.0))
         .map_err(|e| SimError::Navigation(e.to_string()))?;
     let trajectory = stream.trajectory().clone();
     let dem = Dem::new(scenario, &alignment.truth.position);
+    let start = alignment.truth.position;
     let mut out = Run::default();
     let mut last_predicts = 0;
     let mut gnss_now = false;
@@ -338,11 +471,33 @@ where
                         longitude_rad: sol.longitude,
                         height_m: truth.position.height_m,
                     };
+                    let error_en_m = horizontal_error_m(&estimate, &truth.position)?;
+                    let velocity_error_en_mps = (
+                        sol.velocity_enu.x - truth.velocity_enu.x,
+                        sol.velocity_enu.y - truth.velocity_enu.y,
+                    );
+                    let nees = horizontal_nees(
+                        nav.filter(),
+                        &horizontal_states,
+                        [
+                            error_en_m.0,
+                            error_en_m.1,
+                            velocity_error_en_mps.0,
+                            velocity_error_en_mps.1,
+                        ],
+                    );
                     out.samples.push(Sample {
                         time_s: s.time_s,
                         distance_m: truth.distance_m,
-                        error_en_m: horizontal_error_m(&estimate, &truth.position)?,
+                        truth_en_m: horizontal_error_m(&truth.position, &start)?,
+                        error_en_m,
+                        velocity_error_en_mps,
+                        nees,
                         sigma_h_m: nav.horizontal_sigma(),
+                        sigma_en_m: (
+                            sigma_of(nav.filter(), horizontal_states[0]),
+                            sigma_of(nav.filter(), horizontal_states[1]),
+                        ),
                         gnss: gnss_now,
                         slots_in_use: nav.landmarks().occupied(),
                     });
@@ -368,6 +523,7 @@ where
                 out.gnss_excluded += r.excluded;
                 out.gnss_accepted += r.accepted;
                 out.gnss_rejected += r.rejected;
+                out.integrity.gnss_epoch(&epoch, &r);
             }
             SensorEvent::Camera(frame) => {
                 let Some(cam) = camera.as_ref() else { continue };
@@ -398,11 +554,33 @@ where
                         terrain_height_m,
                     });
                 }
-                let r = nav.camera(&obs, &NoMap).map_err(nav_err)?;
+                // The a-priori map: the static landmarks it holds, keyed like the observations.
+                let known: Vec<(u32, MapEntry<f64>)> = match &scenario.landmarks {
+                    Some(field) if field.mode != MapMode::MapBuilding => frame
+                        .observations
+                        .iter()
+                        .take(MAX_OBSERVATIONS)
+                        .filter(|o| !o.truth.is_moving && field.in_map(o.landmark_id))
+                        .map(|o| {
+                            let p = o.map_position_ecef - origin;
+                            let entry = MapEntry {
+                                position: p.to_array(),
+                                sigma: field.map_sigma_m,
+                            };
+                            ((o.track_id & 0xffff_ffff) as u32, entry)
+                        })
+                        .collect(),
+                    _ => Vec::new(),
+                };
+                let map = |id: u32| known.iter().find(|(k, _)| *k == id).map(|(_, e)| *e);
+                let r = nav.camera(&obs, &map).map_err(nav_err)?;
                 out.landmark_accepted += r.accepted;
                 out.landmark_rejected += r.rejected;
                 out.landmark_initialised += r.initialised;
                 out.landmark_banned += r.banned;
+                let landmarks = nav.landmarks();
+                out.integrity
+                    .camera_frame(&frame, |id| landmarks.is_banned((id & 0xffff_ffff) as u32));
             }
         }
     }
@@ -446,6 +624,29 @@ mod tests {
             again.samples.last(),
             r.samples.last(),
             "deterministic per seed"
+        );
+    }
+
+    /// With sensor errors exactly as modelled, the truth says the filter is consistent (mean
+    /// NEES of the 4 horizontal states near 4) and the moving-object screen leaves static
+    /// landmarks alone. Before the screen forgot a recycled slot's history, a new track was
+    /// judged on its predecessor's ground positions and about half were banned.
+    #[test]
+    fn as_modelled_errors_give_consistency_and_few_false_bans() {
+        let scenario =
+            Scenario::load(workspace("scenarios/consistency-gnss.ron")).expect("scenario");
+        let profile = SensorProfile::load(workspace("models/tactical.ron")).expect("profile");
+        let r = run(FilterClass::Tactical, &scenario, &profile, 3003).expect("run");
+        let nees: Vec<f64> = r.samples[600..].iter().filter_map(|s| s.nees).collect();
+        let mean = nees.iter().sum::<f64>() / nees.len() as f64;
+        assert!((3.0..5.5).contains(&mean), "mean NEES {mean}");
+        let tracks = r.integrity.track_rates();
+        assert!(tracks.fixed > 1000, "{tracks:?}");
+        let false_bans = tracks.false_alarm_rate().expect("static tracks");
+        assert!(
+            false_bans < 0.05,
+            "{:.1} % of static tracks banned",
+            100.0 * false_bans
         );
     }
 

@@ -49,4 +49,7 @@ pub enum SimError {
     /// The navigation loop (nav-runtime's navigator) failed.
     #[error("navigation: {0}")]
     Navigation(String),
+    /// A plot could not be drawn or written.
+    #[error("plot {0}")]
+    Plot(String),
 }

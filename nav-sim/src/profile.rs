@@ -70,6 +70,9 @@ pub struct SensorProfile {
     pub pseudorange_rate_sigma_mps: f64,
     /// Image-point noise, 1 sigma (px).
     pub pixel_sigma_px: f64,
+    /// The class's alignment errors (the model's initial sigmas), for scenarios that ask for
+    /// them (`AlignmentErrors(from_model: true)`).
+    pub alignment: crate::scenario::AlignmentErrors,
 }
 
 impl SensorProfile {
@@ -82,6 +85,7 @@ impl SensorProfile {
             pseudorange_sigma_m: 0.0,
             pseudorange_rate_sigma_mps: 0.0,
             pixel_sigma_px: 0.0,
+            alignment: crate::scenario::AlignmentErrors::default(),
         }
     }
 
@@ -125,6 +129,14 @@ impl SensorProfile {
             pseudorange_sigma_m: optional("sigma_pr"),
             pseudorange_rate_sigma_mps: optional("sigma_prr"),
             pixel_sigma_px: optional("sigma_px"),
+            // Model parameters are SI (rad); the scenario schema speaks degrees.
+            alignment: crate::scenario::AlignmentErrors {
+                position_sigma_m: optional("sigma_pos0"),
+                velocity_sigma_mps: optional("sigma_vel0"),
+                tilt_sigma_deg: optional("sigma_tilt0").to_degrees(),
+                yaw_sigma_deg: optional("sigma_yaw0").to_degrees(),
+                from_model: false,
+            },
         })
     }
 

@@ -233,8 +233,22 @@ pub enum MapMode {
     /// Landmarks are referenced from the INS at first sight (SLAM-like, the source's Table 1).
     #[default]
     MapBuilding,
-    /// Landmarks come from an a-priori map with `map_sigma_m` errors.
+    /// Only landmarks of the a-priori map (errors `map_sigma_m`) are used: map-based mode.
     KnownMap,
+    /// Map positions for the landmarks the map knows, map building for the others.
+    Combined,
+}
+
+impl MapMode {
+    /// The navigator's landmark mode for this scenario setting.
+    pub fn landmark_mode(self) -> nav_runtime::landmarks::LandmarkMode {
+        use nav_runtime::landmarks::LandmarkMode;
+        match self {
+            Self::MapBuilding => LandmarkMode::MapBuilding,
+            Self::KnownMap => LandmarkMode::MapBased,
+            Self::Combined => LandmarkMode::Combined,
+        }
+    }
 }
 
 /// The landmark field on the terrain.
@@ -246,9 +260,30 @@ pub struct LandmarkField {
     /// Error (1 sigma, m, per axis) of the map positions handed out with observations.
     #[serde(default)]
     pub map_sigma_m: f64,
-    /// How the filter should use the landmarks (informational for the closed loop).
+    /// How the filter uses the landmarks.
     #[serde(default)]
     pub mode: MapMode,
+    /// Share of the static landmarks the a-priori map holds, [0, 1] (objects that move are
+    /// never in it).
+    #[serde(default = "default_map_share")]
+    pub map_share: f64,
+}
+
+fn default_map_share() -> f64 {
+    1.0
+}
+
+impl LandmarkField {
+    /// Whether the a-priori map holds landmark `landmark_id` (a fixed draw per id, so
+    /// `map_share` of them).
+    pub fn in_map(&self, landmark_id: u64) -> bool {
+        // splitmix64 finaliser: a well-mixed 64-bit value per id.
+        let mut z = landmark_id.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        ((z >> 11) as f64) / ((1u64 << 53) as f64) < self.map_share
+    }
 }
 
 /// A GNSS outage: no epochs in `[start_s, end_s)`.
@@ -414,6 +449,17 @@ pub struct CameraConfig {
     /// Farthest landmark considered (m).
     #[serde(default = "default_max_range")]
     pub max_range_m: f64,
+    /// Blackouts (lens covered, image unusable): no frames in `[start_s, end_s)`; tracks
+    /// seen before do not survive one.
+    #[serde(default)]
+    pub outages: Vec<Outage>,
+}
+
+impl CameraConfig {
+    /// Whether `t` falls in a blackout.
+    pub fn in_outage(&self, t: f64) -> bool {
+        self.outages.iter().any(|o| t >= o.start_s && t < o.end_s)
+    }
 }
 
 fn default_moving_speed() -> f64 {
@@ -478,6 +524,11 @@ pub struct AlignmentErrors {
     /// Heading (deg).
     #[serde(default)]
     pub yaw_sigma_deg: f64,
+    /// Draw the errors from the model's own initial sigmas (`sigma_pos0`, `sigma_vel0`,
+    /// `sigma_tilt0`, `sigma_yaw0`: the class's alignment quality) instead of the four
+    /// numbers above, which must then be left out.
+    #[serde(default)]
+    pub from_model: bool,
 }
 
 /// One validation finding: which field, what is wrong, how to fix it.
@@ -685,6 +736,19 @@ impl Scenario {
         v.non_negative("alignment.velocity_sigma_mps", al.velocity_sigma_mps);
         v.non_negative("alignment.tilt_sigma_deg", al.tilt_sigma_deg);
         v.non_negative("alignment.yaw_sigma_deg", al.yaw_sigma_deg);
+        let given = [
+            al.position_sigma_m,
+            al.velocity_sigma_mps,
+            al.tilt_sigma_deg,
+            al.yaw_sigma_deg,
+        ];
+        if al.from_model && given.iter().any(|&x| x != 0.0) {
+            v.push(
+                "alignment.from_model",
+                "the errors are taken from the model but the scenario gives its own too".into(),
+                "leave out the sigmas, or drop `from_model: true`".into(),
+            );
+        }
         if let Some(l) = &self.landmarks {
             match l.density {
                 Density::PerKm2(d) => v.positive(
@@ -700,6 +764,23 @@ impl Scenario {
                 ),
             }
             v.non_negative("landmarks.map_sigma_m", l.map_sigma_m);
+            if l.mode != MapMode::MapBuilding && (l.map_sigma_m.is_nan() || l.map_sigma_m <= 0.0) {
+                v.push(
+                    "landmarks.map_sigma_m",
+                    format!(
+                        "{} m: a map without errors cannot be weighed",
+                        l.map_sigma_m
+                    ),
+                    "give the map's accuracy, e.g. 1.0, or use mode: MapBuilding".into(),
+                );
+            }
+            if !(0.0..=1.0).contains(&l.map_share) {
+                v.push(
+                    "landmarks.map_share",
+                    format!("{} is not a share", l.map_share),
+                    "give a value in [0, 1]".into(),
+                );
+            }
         }
         if let Some(g) = &self.gnss {
             check_gnss(v, g, self.imu.rate_hz);
@@ -936,19 +1017,7 @@ fn check_gnss(v: &mut Validator, g: &GnssConfig, imu_rate: f64) {
     }
     v.finite("gnss.clock_bias0_m", g.clock_bias0_m);
     v.finite("gnss.clock_drift0_mps", g.clock_drift0_mps);
-    for (i, o) in g.outages.iter().enumerate() {
-        if !(o.start_s.is_finite()
-            && o.end_s.is_finite()
-            && o.start_s >= 0.0
-            && o.end_s > o.start_s)
-        {
-            v.push(
-                &format!("gnss.outages[{i}]"),
-                format!("[{}, {}] is not a time interval", o.start_s, o.end_s),
-                "give 0 <= start_s < end_s".into(),
-            );
-        }
-    }
+    check_outages(v, "gnss.outages", &g.outages);
     for (i, s) in g.spoofing.iter().enumerate() {
         let f = format!("gnss.spoofing[{i}]");
         if s.prns.is_empty() || s.prns.iter().any(|&p| p == 0 || p > g.satellites) {
@@ -998,7 +1067,24 @@ fn check_gnss(v: &mut Validator, g: &GnssConfig, imu_rate: f64) {
     }
 }
 
+fn check_outages(v: &mut Validator, field: &str, outages: &[Outage]) {
+    for (i, o) in outages.iter().enumerate() {
+        if !(o.start_s.is_finite()
+            && o.end_s.is_finite()
+            && o.start_s >= 0.0
+            && o.end_s > o.start_s)
+        {
+            v.push(
+                &format!("{field}[{i}]"),
+                format!("[{}, {}] is not a time interval", o.start_s, o.end_s),
+                "give 0 <= start_s < end_s".into(),
+            );
+        }
+    }
+}
+
 fn check_camera(v: &mut Validator, c: &CameraConfig, imu_rate: f64) {
+    check_outages(v, "camera.outages", &c.outages);
     v.positive("camera.fx", c.fx, "give the focal length in pixels");
     v.positive("camera.fy", c.fy, "give the focal length in pixels");
     v.positive("camera.width", c.width, "give the image width in pixels");
@@ -1179,9 +1265,18 @@ pub(crate) mod tests {
 
     #[test]
     fn shipped_scenarios_load_and_validate() {
-        for name in ["table1.ron", "tactical-demo.ron"] {
-            let s = Scenario::load(scenarios_dir().join(name))
-                .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let mut shipped = Vec::new();
+        for dir in [scenarios_dir(), scenarios_dir().join("faults")] {
+            for entry in std::fs::read_dir(&dir).unwrap() {
+                let path = entry.unwrap().path();
+                if path.extension().is_some_and(|e| e == "ron") {
+                    shipped.push(path);
+                }
+            }
+        }
+        assert!(shipped.len() >= 11, "{shipped:?}");
+        for path in &shipped {
+            let s = Scenario::load(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             assert!(s.duration() > 0.0);
         }
         let t1 = Scenario::load(scenarios_dir().join("table1.ron")).unwrap();
@@ -1195,10 +1290,21 @@ pub(crate) mod tests {
         assert!(g.outages.iter().any(|o| o.end_s >= t1.duration()));
         let demo = Scenario::load(scenarios_dir().join("tactical-demo.ron")).unwrap();
         assert!(demo.duration() <= 600.0);
-        // The demo's one fault hits a satellite that is actually in view while it lasts.
+        for spoofed in [
+            "tactical-demo.ron",
+            "faults/spoof-step.ron",
+            "faults/spoof-ramp.ron",
+        ] {
+            spoofed_satellite_is_in_view(&Scenario::load(scenarios_dir().join(spoofed)).unwrap());
+        }
+    }
+
+    /// A scenario's first spoofing attack hits a satellite that is actually in view while it
+    /// lasts.
+    fn spoofed_satellite_is_in_view(demo: &Scenario) {
         let gnss = demo.gnss.clone().unwrap();
         let fault = &gnss.spoofing[0];
-        let traj = crate::trajectory::Trajectory::new(&demo).unwrap();
+        let traj = crate::trajectory::Trajectory::new(demo).unwrap();
         let sim = crate::gnss::GnssSimulator::new(
             gnss.clone(),
             crate::profile::ClockModel::default(),
@@ -1282,6 +1388,7 @@ pub(crate) mod tests {
             density: Density::PerKm2(0.0),
             map_sigma_m: 0.0,
             mode: MapMode::MapBuilding,
+            map_share: 1.0,
         });
         assert_eq!(issues(&s)[0].field, "landmarks.density");
 
@@ -1291,6 +1398,7 @@ pub(crate) mod tests {
             density: Density::PerKm2(100.0),
             map_sigma_m: 0.0,
             mode: MapMode::MapBuilding,
+            map_share: 1.0,
         });
         let mut cam = crate::camera::tests::nadir_config();
         cam.mount_pitch_deg = 180.0;

@@ -19,7 +19,7 @@ use crate::gnss::{GnssEpoch, GnssSimulator};
 use crate::imu::{ImuSample, ImuSimulator};
 use crate::profile::SensorProfile;
 use crate::random::{gaussian, stream, Purpose};
-use crate::scenario::Scenario;
+use crate::scenario::{AlignmentErrors, CameraConfig, Scenario};
 use crate::trajectory::{Trajectory, TruthState};
 
 /// One sensor output.
@@ -79,6 +79,7 @@ pub struct SensorStream {
     altimeter: AltimeterSimulator,
     gnss: Option<GnssSimulator>,
     camera: Option<CameraSimulator>,
+    camera_config: Option<CameraConfig>,
     initial: InitialAlignment,
     finished: bool,
 }
@@ -137,13 +138,19 @@ impl SensorStream {
             }
             _ => None,
         };
-        let initial = draw_alignment(scenario, &start, run_seed);
+        let alignment = if scenario.alignment.from_model {
+            &profile.alignment
+        } else {
+            &scenario.alignment
+        };
+        let initial = draw_alignment(alignment, &start, run_seed);
         Ok(Self {
             trajectory,
             imu,
             altimeter,
             gnss,
             camera,
+            camera_config: scenario.camera.clone(),
             initial,
             finished: false,
         })
@@ -162,6 +169,10 @@ impl SensorStream {
     /// The GNSS simulator (constellation, prediction configuration), if any.
     pub fn gnss(&self) -> Option<&GnssSimulator> {
         self.gnss.as_ref()
+    }
+
+    fn camera_outage(&self, t: f64) -> bool {
+        self.camera_config.as_ref().is_some_and(|c| c.in_outage(t))
     }
 
     /// The camera simulator (calibrated camera), if any.
@@ -207,8 +218,13 @@ impl SensorStream {
                 }
                 Source::Camera => {
                     let truth = self.trajectory.truth(t)?;
+                    let blackout = self.camera_outage(t);
                     match self.camera.as_mut() {
-                        Some(c) => Some(SensorEvent::Camera(c.next_frame(&truth)?)),
+                        // A blackout frame is still drawn (the tracker's world moves on)
+                        // but never delivered.
+                        Some(c) => Some(c.next_frame(&truth)?)
+                            .filter(|_| !blackout)
+                            .map(SensorEvent::Camera),
                         None => None,
                     }
                 }
@@ -244,8 +260,7 @@ impl Iterator for SensorStream {
 }
 
 /// Truth at t = 0 perturbed by the scenario's alignment errors (run seed's alignment stream).
-fn draw_alignment(scenario: &Scenario, truth: &TruthState, run_seed: u64) -> InitialAlignment {
-    let a = &scenario.alignment;
+fn draw_alignment(a: &AlignmentErrors, truth: &TruthState, run_seed: u64) -> InitialAlignment {
     let mut rng = stream(run_seed, Purpose::Alignment);
     let de = gaussian(&mut rng, a.position_sigma_m);
     let dn = gaussian(&mut rng, a.position_sigma_m);
@@ -295,6 +310,7 @@ mod tests {
             density: Density::PerKm2(300.0),
             map_sigma_m: 1.0,
             mode: MapMode::MapBuilding,
+            map_share: 1.0,
         });
         s.camera = Some(crate::camera::tests::nadir_config());
         s.alignment.position_sigma_m = 3.0;

@@ -18,6 +18,9 @@ use std::path::{Path, PathBuf};
 
 use clap::{Parser, Subcommand};
 
+mod replay;
+mod simulate;
+
 /// Command-line arguments.
 #[derive(Parser, Debug)]
 #[command(
@@ -68,12 +71,52 @@ pub enum Command {
         /// Scenario file (e.g. scenarios/tactical-demo.ron).
         #[arg(long)]
         scenario: PathBuf,
-        /// Noise seed of the run (default: the scenario's seed).
+        /// Noise seed of the (first) run (default: the scenario's seed).
         #[arg(long)]
         seed: Option<u64>,
-        /// Directory for `samples.csv` (default: none written).
+        /// Monte Carlo runs with seeds seed, seed + 1, ... flown in parallel; with more than
+        /// one, the batch's error figures, ANEES and integrity rates are added.
+        #[arg(long, default_value_t = 1)]
+        runs: usize,
+        /// Seconds at the start left out of the ANEES verdict (the alignment transient).
+        #[arg(long, default_value_t = 0.0)]
+        settle: f64,
+        /// Directory for the CSV of every series (`samples.csv`, `batch.csv`) and the plots
+        /// (PNG and SVG); default: nothing written.
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Replay a recorded log (navlog, RINEX observation + navigation, Android derived CSV)
+    /// through the model's generated filter; with `--target`, that target's code too, and how
+    /// far it departs from the f64 run.
+    Replay {
+        /// Model file: a receiver model whose filter is built into the replay
+        /// (models/static-gnss.ron, models/gnss-pv.ron).
+        #[arg(long)]
+        model: PathBuf,
+        /// The log: a navlog file, a RINEX 2/3 observation file, or an Android *_derived.csv.
+        #[arg(long)]
+        log: PathBuf,
+        /// RINEX navigation file (default: the observation file's sibling, `.05o` -> `.05n`).
+        #[arg(long)]
+        nav: Option<PathBuf>,
+        /// Truth: a surveyed position file (x y z ECEF after a `# ... ECEF` line) or a ground
+        /// truth CSV (millisSinceGpsEpoch, latDeg, lngDeg, heightAboveWgs84EllipsoidM).
+        #[arg(long)]
+        truth: Option<PathBuf>,
+        /// Also run this target's generated code on the host (e.g. cortex-m4f) and report how
+        /// far it departs from the f64 run.
+        #[arg(long)]
+        target: Option<String>,
+        /// Directory for solution.csv, summary.txt and the plots (PNG and SVG).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Elevation mask, degrees.
+        #[arg(long, default_value_t = 15.0)]
+        mask: f64,
+        /// Turn GNSS fault detection and exclusion off (the filter's gate still applies).
+        #[arg(long)]
+        no_fde: bool,
     },
 }
 
@@ -103,90 +146,47 @@ pub fn run(args: impl IntoIterator<Item = impl Into<OsString> + Clone>, io: &mut
             0
         }
         Command::Generate { model, target, out } => generate(&model, &target, out, io),
+        Command::Replay {
+            model,
+            log,
+            nav,
+            truth,
+            target,
+            out,
+            mask,
+            no_fde,
+        } => replay::replay(
+            &replay::ReplayArgs {
+                model: &model,
+                log: &log,
+                nav: nav.as_deref(),
+                truth: truth.as_deref(),
+                target: target.as_deref(),
+                out,
+                mask_deg: mask,
+                no_fde,
+            },
+            io,
+        ),
         Command::Simulate {
             model,
             scenario,
             seed,
+            runs,
+            settle,
             out,
-        } => simulate(&model, &scenario, seed, out, io),
+        } => simulate::simulate(
+            &simulate::SimulateArgs {
+                model: &model,
+                scenario: &scenario,
+                seed,
+                runs,
+                settle_s: settle,
+                out,
+            },
+            io,
+        ),
     }
-}
-
-fn simulate(
-    model_path: &Path,
-    scenario_path: &Path,
-    seed: Option<u64>,
-    out: Option<PathBuf>,
-    io: &mut Io<'_>,
-) -> i32 {
-    use nav_sim::closed_loop::{run as fly, FilterClass};
-    let model = match nav_model::load_model(model_path) {
-        Ok(m) => m,
-        Err(diags) => {
-            let _ = write!(io.err, "{}", diags.render(io.color));
-            return 1;
-        }
-    };
-    let Some(class) = FilterClass::from_model_name(&model.name) else {
-        let _ = writeln!(
-            io.err,
-            "error: model `{}` has no filter built into the simulator; the built-in ones are `navigation`, `tactical` and `mems` (models/*.ron); add another model to nav-sim/build.rs to simulate it",
-            model.name
-        );
-        return 1;
-    };
-    let names: Vec<&str> = model.states.iter().map(|s| s.name.as_str()).collect();
-    if names != class.state_names() {
-        let _ = writeln!(
-            io.err,
-            "error: {} differs from the `{}` filter built into the simulator (its states changed); rebuild navsynth after editing a shipped model",
-            model_path.display(),
-            model.name
-        );
-        return 1;
-    }
-    let scenario = match nav_sim::Scenario::load(scenario_path) {
-        Ok(s) => s,
-        Err(e) => {
-            let _ = writeln!(io.err, "error: {}: {e}", scenario_path.display());
-            return 1;
-        }
-    };
-    let profile = match nav_sim::SensorProfile::from_model(&model) {
-        Ok(p) => p,
-        Err(e) => {
-            let _ = writeln!(io.err, "error: {e}");
-            return 1;
-        }
-    };
-    let seed = seed.unwrap_or(scenario.seed);
-    let started = std::time::Instant::now();
-    let result = match fly(class, &scenario, &profile, seed) {
-        Ok(r) => r,
-        Err(e) => {
-            let _ = writeln!(io.err, "error: simulation failed: {e}");
-            return 1;
-        }
-    };
-    let _ = writeln!(
-        io.out,
-        "simulated `{}` with model `{}` (seed {seed}) in {:.1} s\n",
-        scenario.name,
-        model.name,
-        started.elapsed().as_secs_f64()
-    );
-    let _ = write!(io.out, "{}", result.summary());
-    if let Some(dir) = out {
-        let path = dir.join("samples.csv");
-        if let Err(e) =
-            std::fs::create_dir_all(&dir).and_then(|()| std::fs::write(&path, result.csv()))
-        {
-            let _ = writeln!(io.err, "error: cannot write {}: {e}", path.display());
-            return 1;
-        }
-        let _ = writeln!(io.out, "\nwrote {}", path.display());
-    }
-    0
 }
 
 fn generate(model: &Path, target: &str, out: Option<PathBuf>, io: &mut Io<'_>) -> i32 {

@@ -213,6 +213,7 @@ fn integrity_thresholds_come_from_the_model_and_are_valid() {
     let expected = nav_runtime::integrity::IntegrityConfig {
         horizontal_alert_limit_m: ALERT_LIMIT_M,
         landmark_window: LANDMARK_WINDOW,
+        landmark_ground_sigma_m: GROUND_SIGMA_M,
         ..nav_runtime::integrity::IntegrityConfig::DEFAULT
     };
     assert_eq!(INTEGRITY, expected);

@@ -1,0 +1,30 @@
+//! The filters navsynth generated for the replay (`build.rs`): the static receiver and the
+//! moving receiver, each for `host-compact` (f64) and `cortex-m4f` (f32, the firmware's
+//! arithmetic on the host).
+
+/// models/static-gnss.ron, f64 (host-compact).
+#[allow(missing_docs, clippy::all)]
+pub mod static_f64 {
+    include!(concat!(
+        env!("OUT_DIR"),
+        "/static-gnss-host-compact/filter.rs"
+    ));
+}
+/// models/static-gnss.ron, f32 (cortex-m4f).
+#[allow(missing_docs, clippy::all)]
+pub mod static_f32 {
+    include!(concat!(
+        env!("OUT_DIR"),
+        "/static-gnss-cortex-m4f/filter.rs"
+    ));
+}
+/// models/gnss-pv.ron, f64 (host-compact).
+#[allow(missing_docs, clippy::all)]
+pub mod pv_f64 {
+    include!(concat!(env!("OUT_DIR"), "/gnss-pv-host-compact/filter.rs"));
+}
+/// models/gnss-pv.ron, f32 (cortex-m4f).
+#[allow(missing_docs, clippy::all)]
+pub mod pv_f32 {
+    include!(concat!(env!("OUT_DIR"), "/gnss-pv-cortex-m4f/filter.rs"));
+}
