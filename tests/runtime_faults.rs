@@ -169,7 +169,11 @@ fn runtime_config(s: &nav_model::schema::IntegritySettings) -> IntegrityConfig {
 #[test]
 fn model_and_runtime_accept_the_same_integrity_settings() {
     let path = navsynth_tests::repo_root().join("models/tactical.ron");
+    // The shipped model's own integrity line goes; each case writes its own.
+    let shipped = "    integrity: (landmark_ground_sigma_m: 1.0),\n";
     let text = std::fs::read_to_string(&path).expect("tactical.ron");
+    assert!(text.contains(shipped));
+    let text = text.replacen(shipped, "", 1);
     let anchor = "    filter: (rate_hz: 10.0, discretisation: SecondOrder),\n";
     assert!(text.contains(anchor));
     let probabilities = [
