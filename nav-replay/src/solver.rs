@@ -18,6 +18,7 @@ use nav_runtime::filter::{FilterError, GnssFilter, NavSnapshot};
 use nav_runtime::geodesy::{ecef_to_geodetic, enu_to_ecef, Geodetic};
 use nav_runtime::gnss::{
     predict_measurement, GnssError, PredictedMeasurement, PredictionConfig, ReceiverEpoch,
+    SatelliteState,
 };
 use nav_runtime::integrity::{
     detect_and_exclude, filter_horizontal_protection_level, state_index, IntegrityConfig,
@@ -216,6 +217,27 @@ where
     /// The filter (for its covariance and state).
     pub fn filter(&self) -> &F {
         &self.filter
+    }
+
+    /// The satellite's measurement predicted at the current nominal (position, velocity,
+    /// clock), with the nominal's geodetic position; `None` when the receiver state or the
+    /// satellite is unusable (below the mask, ...).
+    fn predict_now(
+        &self,
+        satellite: &SatelliteState,
+    ) -> Result<Option<(Geodetic, PredictedMeasurement)>, SolverError> {
+        let g = self.geodetic()?;
+        let Ok(rx) = ReceiverEpoch::new(
+            self.position,
+            self.velocity_ecef(&g),
+            self.clock.0,
+            self.clock.1,
+        ) else {
+            return Ok(None);
+        };
+        Ok(predict_measurement(&rx, satellite, &self.config.prediction)
+            .ok()
+            .map(|now| (g, now)))
     }
 
     fn geodetic(&self) -> Result<Geodetic, SolverError> {
@@ -417,17 +439,7 @@ where
                 }
                 let m = &epoch.satellites[p.index];
                 // Re-predict at the nominal corrected by the previous updates.
-                let g = self.geodetic()?;
-                let Ok(rx) = ReceiverEpoch::new(
-                    self.position,
-                    self.velocity_ecef(&g),
-                    self.clock.0,
-                    self.clock.1,
-                ) else {
-                    continue;
-                };
-                let Ok(now) = predict_measurement(&rx, &m.satellite, &self.config.prediction)
-                else {
+                let Some((g, now)) = self.predict_now(&m.satellite)? else {
                     continue;
                 };
                 let c = F::Real::from_f64;
@@ -448,17 +460,7 @@ where
                     Err(_) => gate_rejected.push(p.id),
                 }
                 if let Some(rate) = m.pseudorange_rate_mps {
-                    let g = self.geodetic()?;
-                    let Ok(rx) = ReceiverEpoch::new(
-                        self.position,
-                        self.velocity_ecef(&g),
-                        self.clock.0,
-                        self.clock.1,
-                    ) else {
-                        continue;
-                    };
-                    let Ok(now) = predict_measurement(&rx, &m.satellite, &self.config.prediction)
-                    else {
+                    let Some((g, now)) = self.predict_now(&m.satellite)? else {
                         continue;
                     };
                     let v = m.satellite.velocity_ecef_mps;
