@@ -18,12 +18,25 @@ fn run() -> Result<(), String> {
     let models = manifest.join("..").join("models");
     println!("cargo:rerun-if-changed=build.rs");
     for class in ["navigation", "tactical", "mems"] {
+        let path = models.join(format!("{class}.ron"));
         nav_codegen::Builder::new()
-            .model(models.join(format!("{class}.ron")))
+            .model(&path)
             .target("host-compact")
             .out_dir(out.join(class))
             .generate()
             .map_err(|e| format!("models/{class}.ron for host-compact: {e}"))?;
+        // The fingerprint of the model the filter came from: `navsynth simulate` refuses a
+        // model file that says something else (an edit without a rebuild).
+        let model = nav_model::load_model(&path)
+            .map_err(|e| format!("models/{class}.ron: {}", e.render(false)))?;
+        std::fs::write(
+            out.join(class).join("fingerprint.rs"),
+            format!(
+                "/// Fingerprint (`nav_model::Model::fingerprint`) of the model this filter was generated from.\npub const MODEL_FINGERPRINT: u64 = {:#018x};\n",
+                model.fingerprint()
+            ),
+        )
+        .map_err(|e| format!("writing the fingerprint of {class}: {e}"))?;
     }
     Ok(())
 }

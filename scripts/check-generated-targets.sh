@@ -105,7 +105,14 @@ ram_of() {
     ncov=$(sed -n 's/^pub const N_COV: usize = \([0-9]*\);/\1/p' "$lib")
     real=$(sed -n 's/^pub type Real = \(f[0-9]*\);/\1/p' "$lib")
     case $real in f32) bytes=4 ;; f64) bytes=8 ;; *) echo "unknown Real '$real' in $lib" >&2; return 1 ;; esac
-    echo $(((n + ncov) * bytes))
+    # Compact filters also hold HELD_DOWNDATES gain vectors, their inverse variances and a
+    # count (a 4-byte usize on these 32-bit targets).
+    held=$(sed -n 's/^pub const HELD_DOWNDATES: usize = \([0-9]*\);/\1/p' "$lib")
+    if [ -n "$held" ]; then
+        echo $(((n + ncov + held * n + held) * bytes + 4))
+    else
+        echo $(((n + ncov) * bytes))
+    fi
 }
 
 # Sum of the sizes of the text symbols (t/T/W) whose demangled name matches a pattern.
@@ -199,7 +206,7 @@ verdict() {
 }
 echo
 echo "Flash and RAM of the generated tactical filter (release; filter .text = its own functions)"
-printf '%-10s %-22s %6s %14s %12s %14s %10s  %s\n' target rust-target states "filter .text" "libm .text" "whole image" "RAM x+P" "flash budget"
+printf '%-10s %-22s %6s %14s %12s %14s %10s  %s\n' target rust-target states "filter .text" "libm .text" "whole image" "RAM filter" "flash budget"
 for entry in "${targets[@]}"; do
     read -r profile rust_target _ <<<"$entry"
     case $profile in cortex-m7) budget=128 ;; cortex-m0) budget=48 ;; *) budget=- ;; esac

@@ -6,7 +6,7 @@
 #   1. builds examples/firmware (release, fat LTO) for
 #        cortex-m7  (thumbv7em-none-eabihf, -C target-cpu=cortex-m7: FPU with f64)  -> QEMU mps2-an500
 #        cortex-m4f (thumbv7em-none-eabihf, -C target-cpu=cortex-m4: f32 FPU only)  -> QEMU mps2-an386
-#        cortex-m0  (thumbv6m-none-eabi, soft float) for the tactical model with k landmark
+#        cortex-m0  (thumbv6m-none-eabi, soft float, opt-level "s") for the tactical model with k landmark
 #                   slots, k in $M0_SLOTS (default "1 2 4 8")                       -> QEMU mps2-an385
 #      (the thumbv6m code runs unchanged on the Cortex-M3 board: ARMv6-M is a subset of
 #      ARMv7-M, so the counts are those of the Cortex-M0 code; QEMU's Cortex-M0 board, the
@@ -52,7 +52,13 @@ build() {
         cd examples/firmware
         # NAVSYNTH_MODEL only when given: the default builds must be the test's, bit for bit
         # (build.rs reruns when that variable changes).
+        # The Cortex-M0 builds optimise for size (opt-level "s"): flash is what that part
+        # lacks, and it costs about 3 % of speed there against a third of the filter's flash
+        # at opt-level 3 (20.1 vs 63.6 KiB with 8 slots).
+        local opt=
+        if [ "$profile" = cortex-m0 ]; then opt=s; fi
         env CARGO_TARGET_DIR="$work/$variant" RUSTFLAGS="-C target-cpu=$cpu" \
+            ${opt:+CARGO_PROFILE_RELEASE_OPT_LEVEL=$opt} \
             ${model:+NAVSYNTH_MODEL="$model"} \
             cargo build --release --quiet --target "$rust_target" --features "$profile"
     )

@@ -161,10 +161,9 @@ fn simulate_flies_the_demo_and_reports_errors_cleanly() {
         out.stderr
     );
 
-    let other = dir.path().join("other.ron");
-    let text = std::fs::read_to_string(navsynth_tests::repo_root().join("models/tactical.ron"))
+    // The shipped tactical model as text that loads from anywhere (its blocks by absolute path).
+    let shipped = std::fs::read_to_string(navsynth_tests::repo_root().join("models/tactical.ron"))
         .expect("model")
-        .replace("name: \"tactical\"", "name: \"my-uav\"")
         .replace(
             "\"blocks/",
             &format!(
@@ -172,21 +171,51 @@ fn simulate_flies_the_demo_and_reports_errors_cleanly() {
                 navsynth_tests::repo_root().join("models/blocks").display()
             ),
         );
-    std::fs::write(&other, text).expect("write");
-    let other_arg = other.to_string_lossy().into_owned();
-    let out = navsynth(&[
-        "simulate",
-        "--model",
-        &other_arg,
-        "--scenario",
-        "scenarios/tactical-demo.ron",
-    ]);
+    // Simulates the demo flight (one run) with a model written from `text`.
+    let simulate_text = |file: &str, text: &str| {
+        let path = dir.path().join(file);
+        std::fs::write(&path, text).expect("write");
+        let arg = path.to_string_lossy().into_owned();
+        navsynth(&[
+            "simulate",
+            "--model",
+            &arg,
+            "--scenario",
+            "scenarios/tactical-demo.ron",
+            "--runs",
+            "1",
+        ])
+    };
+    let out = simulate_text(
+        "other.ron",
+        &shipped.replace("name: \"tactical\"", "name: \"my-uav\""),
+    );
     assert_eq!(out.code, 1, "{}", out.stdout);
     assert!(
         out.stderr.contains("no filter built into the simulator"),
         "{}",
         out.stderr
     );
+
+    // The shipped model edited after the build (same name and states, another screen window):
+    // refused, since the built-in filter was generated from the file as it was. The same text
+    // at another path is accepted (the fingerprint is of what the model says).
+    let text = shipped.replace(
+        "integrity: (landmark_ground_sigma_m: 1.0)",
+        "integrity: (landmark_ground_sigma_m: 1.0, landmark_window: 20)",
+    );
+    assert_ne!(text, shipped, "the edit took");
+    let out = simulate_text("edited.ron", &text);
+    assert_eq!(out.code, 1, "{}", out.stdout);
+    assert!(
+        out.stderr.contains("differs from the models/tactical.ron")
+            && out.stderr.contains("rebuild navsynth")
+            && !out.stdout.contains("simulated"),
+        "{}",
+        out.stderr
+    );
+    let out = simulate_text("copy.ron", &shipped);
+    assert_eq!(out.code, 0, "{}", out.stderr);
 
     let out = navsynth(&[
         "simulate",

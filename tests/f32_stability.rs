@@ -356,15 +356,12 @@ macro_rules! class_run {
             let n = h::N_STATES;
             let slots = model.slots.first().expect("landmark slots");
             assert!(slots.count as usize >= ACTIVE_SLOTS);
+            // Through the trait: the compact filters answer with their held downdates applied.
             let cov64 = |f: &h::Filter, i: usize, j: usize| {
-                h::cov_index(i, j)
-                    .and_then(|k| f.packed_covariance().get(k).copied())
-                    .unwrap_or(0.0)
+                nav_runtime::filter::ErrorStateFilter::covariance(f, i, j).unwrap_or(0.0)
             };
             let cov32 = |f: &m::Filter, i: usize, j: usize| {
-                m::cov_index(i, j)
-                    .and_then(|k| f.packed_covariance().get(k).copied())
-                    .map_or(0.0, f64::from)
+                nav_runtime::filter::ErrorStateFilter::covariance(f, i, j).map_or(0.0, f64::from)
             };
             let inputs64 = |s: &Sample| h::Inputs {
                 lat: s.lat,

@@ -159,6 +159,8 @@ struct Gen<'a> {
     init_structs: BTreeMap<usize, InputStruct>,
     /// The compact form, when the target asks for it.
     compact: Option<&'a nav_synth::compact::Compact>,
+    /// Compact form: covariance downdates held before one pass applies them.
+    held_downdates: usize,
 }
 
 /// Generates the filter source.
@@ -245,6 +247,7 @@ pub fn filter_source(
         meas_structs,
         init_structs,
         compact,
+        held_downdates: target.held_downdates.max(1),
     };
     gen.build(target, max_dt, command)
 }
@@ -908,6 +911,46 @@ impl Gen<'_> {
         } else {
             TokenStream::new()
         };
+        // The compact form holds accepted covariance downdates and applies them in one pass
+        // (nav_runtime::packed::Pending): every reader of P sees them.
+        let (held_const, pending_field, pending_init, packed_covariance, covariance_entry) = if self
+            .compact
+            .is_some()
+        {
+            let k = lit(self.held_downdates);
+            (
+                quote! {
+                    /// Scalar covariance downdates the filter holds before one pass over P
+                    /// applies them (target profile's `held_downdates`).
+                    pub const HELD_DOWNDATES: usize = #k;
+                },
+                quote!(pending: packed::Pending<Real, N_STATES, HELD_DOWNDATES>,),
+                quote!(, pending: packed::Pending::new()),
+                quote! {
+                    /// The packed covariance (see [`cov_index`]), with the held downdates
+                    /// applied.
+                    pub fn packed_covariance(&self) -> [Real; N_COV] {
+                        let mut p = self.p;
+                        self.pending.apply(&mut p);
+                        p
+                    }
+                },
+                quote!(Some(self.pending.entry(&self.p, i, j))),
+            )
+        } else {
+            (
+                TokenStream::new(),
+                TokenStream::new(),
+                TokenStream::new(),
+                quote! {
+                    /// The packed covariance (see [`cov_index`]).
+                    pub const fn packed_covariance(&self) -> [Real; N_COV] {
+                        self.p
+                    }
+                },
+                quote!(Some(cov_index(i, j).and_then(|k| self.p.get(k).copied()).unwrap_or(#zero))),
+            )
+        };
         let items = quote! {
             use nav_runtime::filter::{ErrorStateFilter, FilterError, Outcome};
             #packed_use
@@ -961,11 +1004,13 @@ impl Gen<'_> {
             #(#meas_structs)*
             #(#init_structs)*
 
+            #held_const
             /// The error-state Kalman filter: the error state and the packed covariance.
             #[derive(Clone, Debug, PartialEq)]
             pub struct Filter {
                 x: [Real; N_STATES],
                 p: [Real; N_COV],
+                #pending_field
             }
 
             impl Default for Filter {
@@ -978,20 +1023,17 @@ impl Gen<'_> {
             impl Filter {
                 /// A filter at zero error with the model's initial covariance.
                 pub const fn new() -> Self {
-                    Self { x: [#zero; N_STATES], p: INITIAL_P }
+                    Self { x: [#zero; N_STATES], p: INITIAL_P #pending_init }
                 }
                 /// A filter with the given error state and packed covariance (see [`cov_index`]).
                 pub const fn from_parts(x: [Real; N_STATES], p: [Real; N_COV]) -> Self {
-                    Self { x, p }
+                    Self { x, p #pending_init }
                 }
                 /// The error state.
                 pub const fn error_state(&self) -> &[Real; N_STATES] {
                     &self.x
                 }
-                /// The packed covariance (see [`cov_index`]).
-                pub const fn packed_covariance(&self) -> &[Real; N_COV] {
-                    &self.p
-                }
+                #packed_covariance
                 #(#methods)*
                 #dispatchers
             }
@@ -1011,7 +1053,7 @@ impl Gen<'_> {
                     if i >= N_STATES || j >= N_STATES {
                         return None;
                     }
-                    Some(cov_index(i, j).and_then(|k| self.p.get(k).copied()).unwrap_or(#zero))
+                    #covariance_entry
                 }
                 fn reset_state(&mut self) {
                     self.x = [#zero; N_STATES];

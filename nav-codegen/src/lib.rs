@@ -363,13 +363,26 @@ fn readme(
         n * (n + 1) / 2,
         100.0 * np as f64 / (n * (n + 1) / 2).max(1) as f64
     );
-    let _ = writeln!(
-        r,
-        "- RAM of the filter state: {} bytes (x: {} + P: {})",
-        (n + np) * bytes,
-        n * bytes,
-        np * bytes
-    );
+    if source.stats.compact {
+        // Held downdates: K gain vectors of n values, K inverse variances, one count.
+        let k = target.held_downdates.max(1);
+        let held = (k * n + k) * bytes + pointer_bytes(&target.rust_target);
+        let _ = writeln!(
+            r,
+            "- RAM of the filter state: {} bytes (x: {} + P: {} + {k} held covariance downdates: {held})",
+            (n + np) * bytes + held,
+            n * bytes,
+            np * bytes
+        );
+    } else {
+        let _ = writeln!(
+            r,
+            "- RAM of the filter state: {} bytes (x: {} + P: {})",
+            (n + np) * bytes,
+            n * bytes,
+            np * bytes
+        );
+    }
     let _ = writeln!(r, "- traits implemented: {}\n", source.traits.join(", "));
     let _ = writeln!(r, "{}\n", crate_gen::code_form(source.stats.compact));
     let _ = writeln!(r, "## Operations per call\n");
@@ -394,3 +407,19 @@ fn readme(
 
 #[cfg(test)]
 mod tests;
+
+/// Bytes of a `usize` on `rust_target` (`host`: this machine's).
+fn pointer_bytes(rust_target: &str) -> usize {
+    let arch = rust_target.split('-').next().unwrap_or("");
+    if rust_target == "host" {
+        std::mem::size_of::<usize>()
+    } else if arch.starts_with("thumb")
+        || arch.starts_with("arm")
+        || arch.starts_with("riscv32")
+        || arch == "wasm32"
+    {
+        4
+    } else {
+        8
+    }
+}

@@ -224,6 +224,22 @@ pub struct SlotInitInfo {
 }
 
 impl Model {
+    /// A fingerprint of everything the model declares: a 64-bit hash of its resolved form
+    /// (what it says, not how the file is laid out or where it lies), so that a filter
+    /// generated from a model can later be matched with a model file. Stable for one build of
+    /// the toolchain (std's hasher), which is how the simulator uses it.
+    pub fn fingerprint(&self) -> u64 {
+        use std::hash::{Hash, Hasher};
+        // Source locations name the files (and hold their text): not part of what it says.
+        let mut model = self.clone();
+        for p in &mut model.parameters {
+            p.loc = None;
+        }
+        let mut hasher = std::hash::DefaultHasher::new();
+        format!("{model:?}").hash(&mut hasher);
+        hasher.finish()
+    }
+
     /// Number of error states.
     pub fn n_states(&self) -> usize {
         self.states.len()
@@ -242,5 +258,37 @@ impl Model {
     /// A measurement by name.
     pub fn measurement(&self, name: &str) -> Option<&MeasurementInfo> {
         self.measurements.iter().find(|m| m.name == name)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+
+    fn models() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models")
+    }
+
+    #[test]
+    fn fingerprint_follows_what_the_model_says_not_where_it_lies() {
+        let shipped = crate::load_model(models().join("tactical.ron")).expect("shipped model");
+        let blocks = models().join("blocks");
+        let text = std::fs::read_to_string(models().join("tactical.ron"))
+            .expect("text")
+            .replace("\"blocks/", &format!("\"{}/", blocks.display()));
+        let dir = tempfile::tempdir().expect("temp dir");
+        let copy = dir.path().join("copy.ron");
+        std::fs::write(&copy, &text).expect("write");
+        let same = crate::load_model(&copy).expect("copy");
+        assert_eq!(same.fingerprint(), shipped.fingerprint());
+        let edited_text = text.replace(
+            "integrity: (landmark_ground_sigma_m: 1.0)",
+            "integrity: (landmark_ground_sigma_m: 1.0, landmark_window: 20)",
+        );
+        assert_ne!(edited_text, text);
+        let edited_path = dir.path().join("edited.ron");
+        std::fs::write(&edited_path, &edited_text).expect("write");
+        let edited = crate::load_model(&edited_path).expect("edited");
+        assert_ne!(edited.fingerprint(), shipped.fingerprint());
     }
 }

@@ -410,6 +410,10 @@ pub struct TargetFile {
     pub ram_kib: u32,
     /// Code shape: everything unrolled (fastest), or the compact form (smallest).
     pub unroll: Unroll,
+    /// Compact form: how many scalar covariance downdates are held and then applied to P in
+    /// one pass (RAM: this many state vectors). Default 16.
+    #[serde(default)]
+    pub held_downdates: Option<u32>,
 }
 
 /// Floating-point type.

@@ -34,7 +34,13 @@ pub struct Target {
     pub ram_kib: u32,
     /// Unroll policy.
     pub unroll: Unroll,
+    /// Compact form: scalar covariance downdates held before one pass applies them (>= 1).
+    pub held_downdates: usize,
 }
+
+/// Default of [`Target::held_downdates`]: two passes over P for the 32 scalars of a tactical
+/// 10 Hz cycle, 16 x 45 x 4 = 2.9 KB of f32 RAM.
+pub const DEFAULT_HELD_DOWNDATES: usize = 16;
 
 /// The shipped target profiles, as (file name, text).
 const BUILTIN: &[(&str, &str)] = &[
@@ -139,6 +145,15 @@ pub fn parse_target(name: &str, path: &Path, text: &str) -> Result<Target, Diagn
                 .help("set fma: false for soft-float targets"),
         );
     }
+    if t.held_downdates == Some(0) {
+        diags.push(
+            Diagnostic::new("target::held_downdates", "held_downdates: 0 holds nothing")
+                .at(t.name.loc())
+                .help(format!(
+                    "set held_downdates to at least 1 (1 applies every scalar update at once; default {DEFAULT_HELD_DOWNDATES})"
+                )),
+        );
+    }
     if !diags.is_empty() {
         return Err(diags);
     }
@@ -153,6 +168,9 @@ pub fn parse_target(name: &str, path: &Path, text: &str) -> Result<Target, Diagn
         flash_kib: t.flash_kib,
         ram_kib: t.ram_kib,
         unroll: t.unroll,
+        held_downdates: t
+            .held_downdates
+            .map_or(DEFAULT_HELD_DOWNDATES, |k| k as usize),
     })
 }
 

@@ -78,14 +78,35 @@ impl<T: Real> SparseRow<'_, T> {
     pub fn is_finite(&self) -> bool {
         self.vals.iter().all(|v| v.is_finite())
     }
+}
 
-    /// `a = P h^T` for this row `h`: a sum of the rows of P the nonzeros of `h` pick.
-    fn covariance_times<const N: usize>(&self, p: &[T], a: &mut [T; N]) {
-        *a = [T::ZERO; N];
-        let mut row = [T::ZERO; N];
-        for (&c, &h) in self.cols.iter().zip(self.vals) {
-            row_of(p, usize::from(c), &mut row);
-            axpy(a, h, &row);
+/// `out_r = P h_r^T` for each sparse row `h_r`: sums of the rows of P their nonzeros pick. Each
+/// row of P that some `h_r` uses is unpacked once (the rows' columns are ascending: one cursor
+/// per row), then added into every `out_r` that uses it. Not inlined: its callers are many and
+/// its loops dwarf a call.
+#[inline(never)]
+fn rows_times_covariance<T: Real, const N: usize, const R: usize>(
+    rows: &[SparseRow<'_, T>; R],
+    p: &[T],
+    out: &mut [[T; N]; R],
+) {
+    *out = [[T::ZERO; N]; R];
+    let mut cursor = [0usize; R];
+    let mut column = [T::ZERO; N];
+    // Next column any row still has (ascending), until all are used.
+    while let Some(c) = rows
+        .iter()
+        .zip(&cursor)
+        .filter_map(|(row, &at)| row.cols.get(at).copied())
+        .min()
+    {
+        row_of(p, usize::from(c), &mut column);
+        for ((o, row), at) in out.iter_mut().zip(rows).zip(cursor.iter_mut()) {
+            if row.cols.get(*at) == Some(&c) {
+                let f = row.vals.get(*at).copied().unwrap_or(T::ZERO);
+                *at += 1;
+                axpy(o, f, &column);
+            }
         }
     }
 }
@@ -99,42 +120,196 @@ pub struct ScalarMeasurement<'a, T> {
     pub r: T,
 }
 
-/// `P <- P - sum_k a_k a_k^T / s_k` over the packed upper triangle, in one pass (the covariance
-/// step of `D` sequential scalar updates with their gain vectors `a_k = P_k h_k^T` and
-/// variances `s_k`). Rows where every `a_k` is exactly zero are skipped: nothing in them can
-/// change.
-fn downdate<T: Real, const N: usize, const D: usize>(p: &mut [T], a: &[[T; N]; D], inv_s: &[T; D]) {
-    // Interleaved copy, at[j][k] = a_k[j], so the inner loop reads one contiguous run.
-    let mut at = [[T::ZERO; D]; N];
-    for (j, v) in at.iter_mut().enumerate() {
-        for (k, x) in v.iter_mut().enumerate() {
-            *x = a[k][j];
-        }
-    }
-    let mut rest: &mut [T] = p;
-    for (i, ai) in at.iter().enumerate() {
-        let len = N - i;
-        let Some((row, tail)) = core::mem::take(&mut rest).split_at_mut_checked(len) else {
-            return;
-        };
-        rest = tail;
-        let mut g = [T::ZERO; D];
-        for ((gk, &aik), &sk) in g.iter_mut().zip(ai).zip(inv_s) {
-            *gk = aik * sk;
-        }
-        if g.iter().all(|&v| v == T::ZERO) {
-            continue;
-        }
-        let Some(cols) = at.get(i..) else { return };
-        for (pij, aj) in row.iter_mut().zip(cols) {
-            let mut d = T::ZERO;
-            for (&gk, &ajk) in g.iter().zip(aj) {
-                d += gk * ajk;
-            }
-            *pij -= d;
-        }
+/// Accepted covariance downdates not yet applied to the packed P.
+///
+/// A scalar update changes every entry of a structurally full P by a rank-one term
+/// `a a^T / s` (`a = P h^T`). Applying each term as it comes rewrites all `N (N + 1) / 2`
+/// entries per scalar; keeping up to `K` terms here and applying them in one pass
+/// ([`Pending::flush`]) loads and stores each entry once per `K` scalars, and the pass's inner
+/// loop is a short dot product over contiguous memory. Nothing is approximated: the
+/// covariance is always `P - sum_k a_k a_k^T / s_k`, later updates compute their gain from it
+/// ([`gated_update`]), and every reader either flushes first or asks for the corrected entry
+/// ([`Pending::entry`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pending<T, const N: usize, const K: usize> {
+    /// `at[j][k]`: component `j` of term `k`'s vector `a_k` (interleaved, so the flush reads
+    /// one contiguous run of `K` values per entry).
+    at: [[T; K]; N],
+    /// `1 / s_k` of each term.
+    inv_s: [T; K],
+    /// Number of terms held (the first `len` of `K`).
+    len: usize,
+}
+
+impl<T: Real, const N: usize, const K: usize> Default for Pending<T, N, K> {
+    fn default() -> Self {
+        Self::new()
     }
 }
+
+impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
+    /// No pending terms.
+    pub const fn new() -> Self {
+        const { assert!(K >= 1, "a Pending buffer holds at least one term") };
+        Self {
+            at: [[T::ZERO; K]; N],
+            inv_s: [T::ZERO; K],
+            len: 0,
+        }
+    }
+
+    /// Number of terms held.
+    pub const fn len(&self) -> usize {
+        self.len
+    }
+
+    /// `true` when P is exact as stored.
+    pub const fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// `sum_k a_k[i] a_k[j] / s_k`: what the held terms subtract from stored entry `(i, j)`.
+    pub fn correction(&self, i: usize, j: usize) -> T {
+        let (Some(ai), Some(aj)) = (self.at.get(i), self.at.get(j)) else {
+            return T::ZERO;
+        };
+        let mut d = T::ZERO;
+        for ((&x, &y), &s) in ai.iter().zip(aj).zip(&self.inv_s).take(self.len) {
+            d += x * y * s;
+        }
+        d
+    }
+
+    /// Entry `(i, j)` of the covariance: the stored value minus the held terms.
+    pub fn entry(&self, p: &[T], i: usize, j: usize) -> T {
+        if i >= N || j >= N {
+            return T::ZERO;
+        }
+        p.get(packed_index(N, i, j)).copied().unwrap_or(T::ZERO) - self.correction(i, j)
+    }
+
+    /// Applies the held terms to `p` and forgets them.
+    pub fn flush(&mut self, p: &mut [T]) {
+        self.apply(p);
+        self.len = 0;
+    }
+
+    /// Applies the held terms to `p` (a copy of the stored covariance, say) and keeps them.
+    #[inline(never)]
+    pub fn apply(&self, p: &mut [T]) {
+        // One pass per power-of-two size, so the inner loop has a fixed length.
+        match self.len {
+            0 => {}
+            1 => self.flush_first::<1>(p),
+            2 if K >= 2 => self.flush_first::<2>(p),
+            3 | 4 if K >= 4 => self.flush_first::<4>(p),
+            5..=8 if K >= 8 => self.flush_first::<8>(p),
+            _ => self.flush_first::<K>(p),
+        }
+    }
+
+    /// `P <- P - sum_{k < D} a_k a_k^T / s_k` in one pass over the packed upper triangle;
+    /// terms `len..D` are zero-weighted. Rows where every weight is zero are skipped: nothing
+    /// in them can change.
+    fn flush_first<const D: usize>(&self, p: &mut [T]) {
+        let mut inv_s = [T::ZERO; D];
+        for (v, &s) in inv_s.iter_mut().zip(&self.inv_s).take(self.len) {
+            *v = s;
+        }
+        let mut rest: &mut [T] = p;
+        for (i, ai) in self.at.iter().enumerate() {
+            let Some((row, tail)) = core::mem::take(&mut rest).split_at_mut_checked(N - i) else {
+                return;
+            };
+            rest = tail;
+            let Some(ai) = ai.first_chunk::<D>() else {
+                return;
+            };
+            let mut g = [T::ZERO; D];
+            for ((gk, &aik), &sk) in g.iter_mut().zip(ai).zip(&inv_s) {
+                *gk = aik * sk;
+            }
+            if g.iter().all(|&v| v == T::ZERO) {
+                continue;
+            }
+            let Some(cols) = self.at.get(i..) else { return };
+            for (pij, aj) in row.iter_mut().zip(cols) {
+                let Some(aj) = aj.first_chunk::<D>() else {
+                    return;
+                };
+                let mut d = T::ZERO;
+                for (&gk, &ajk) in g.iter().zip(aj) {
+                    d += gk * ajk;
+                }
+                *pij -= d;
+            }
+        }
+    }
+
+    /// `a_r <- a_r - sum_k a_k (h_r . a_k) / s_k` for each row: turns `a_r = P_stored h_r^T`
+    /// into `P h_r^T` of the covariance with the held terms.
+    #[inline(never)]
+    fn correct<const D: usize>(&self, rows: &[ScalarMeasurement<'_, T>; D], a: &mut [[T; N]; D]) {
+        if self.len == 0 {
+            return;
+        }
+        let mut c = [[T::ZERO; K]; D];
+        for (cr, m) in c.iter_mut().zip(rows) {
+            for (&col, &hv) in m.h.cols.iter().zip(m.h.vals) {
+                if let Some(held) = self.at.get(usize::from(col)) {
+                    for (ck, &v) in cr.iter_mut().zip(held).take(self.len) {
+                        *ck += hv * v;
+                    }
+                }
+            }
+            for (ck, &s) in cr.iter_mut().zip(&self.inv_s) {
+                *ck *= s;
+            }
+        }
+        for (j, held) in self.at.iter().enumerate() {
+            let held = held.get(..self.len).unwrap_or(&[]);
+            for (ar, cr) in a.iter_mut().zip(&c) {
+                let mut d = T::ZERO;
+                for (&ck, &v) in cr.iter().zip(held) {
+                    d += ck * v;
+                }
+                if let Some(x) = ar.get_mut(j) {
+                    *x -= d;
+                }
+            }
+        }
+    }
+
+    /// Holds `D` more terms, flushing first when they do not fit.
+    fn push<const D: usize>(&mut self, p: &mut [T], a: &[[T; N]; D], inv_s: &[T; D]) {
+        if self.len + D > K {
+            self.flush(p);
+        }
+        if self.len + D > K {
+            // More components than the buffer holds (K < D): apply them now, K at a time.
+            for (ak, &sk) in a.iter().zip(inv_s) {
+                self.push::<1>(p, &[*ak], &[sk]);
+            }
+            return;
+        }
+        for (k, (ak, &sk)) in a.iter().zip(inv_s).enumerate() {
+            let slot = self.len + k;
+            for (row, &v) in self.at.iter_mut().zip(ak) {
+                if let Some(x) = row.get_mut(slot) {
+                    *x = v;
+                }
+            }
+            if let Some(s) = self.inv_s.get_mut(slot) {
+                *s = sk;
+            }
+        }
+        self.len += D;
+    }
+}
+
+/// Updates with `r / s` below this (innovation variance more than 4x the noise) are not held:
+/// see [`gated_update`].
+pub const STRONG_UPDATE: f64 = 0.25;
 
 /// `true` for a finite, strictly positive value (NaN is not).
 #[inline]
@@ -186,10 +361,14 @@ pub fn joint_nis<T: Real, const D: usize>(s: &[[T; D]; D], y: &[T; D]) -> Option
 /// changes. Otherwise the components are applied one after another (each with the innovation
 /// corrected for the state change of the earlier ones), which equals the joint update.
 ///
+/// The covariance step is held in `pending` (see [`Pending`]); `p` is written when that
+/// buffer is full, or at once after a strong update ([`STRONG_UPDATE`]).
+///
 /// Errors (nothing changes): `NonFinite` for a non-finite Jacobian, noise or innovation,
 /// `NotPositive` when `S` is not positive definite, `Diverged` when a sequential variance is.
-pub fn gated_update<T: Real, const N: usize, const D: usize>(
+pub fn gated_update<T: Real, const N: usize, const D: usize, const K: usize>(
     p: &mut [T],
+    pending: &mut Pending<T, N, K>,
     x: &mut [T; N],
     rows: &[ScalarMeasurement<'_, T>; D],
     innovation: [T; D],
@@ -201,11 +380,11 @@ pub fn gated_update<T: Real, const N: usize, const D: usize>(
     if !innovation.iter().all(|y| y.is_finite()) {
         return Err(FilterError::NonFinite);
     }
-    // Prior: a_k = P h_k^T, S_kl = h_k a_l + r_k delta_kl.
+    // Prior: a_k = P h_k^T (P with the pending terms), S_kl = h_k a_l + r_k delta_kl.
     let mut a = [[T::ZERO; N]; D];
-    for (m, ak) in rows.iter().zip(a.iter_mut()) {
-        m.h.covariance_times(p, ak);
-    }
+    let h = rows.each_ref().map(|m| m.h);
+    rows_times_covariance(&h, p, &mut a);
+    pending.correct(rows, &mut a);
     let mut s = [[T::ZERO; D]; D];
     for k in 0..D {
         for l in 0..D {
@@ -264,10 +443,19 @@ pub fn gated_update<T: Real, const N: usize, const D: usize>(
             *xi += ai * scaled;
         }
     }
-    if !x_new.iter().all(|v| v.is_finite()) {
+    if !(x_new.iter().all(|v| v.is_finite()) && a.iter().flatten().all(|v| v.is_finite())) {
         return Err(FilterError::Diverged);
     }
-    downdate(p, &a, &inv_s);
+    pending.push(p, &a, &inv_s);
+    // A strong update (one that shrinks its innovation variance by more than
+    // 1 / STRONG_UPDATE) is applied at once: the held form subtracts every term from the P
+    // stored before them, so its rounding error scales with that P, and after a strong update
+    // the true covariance is much smaller than it (in f32 this is visible, e.g. the receiver
+    // clock's variance collapsing at the first pseudorange of an epoch).
+    let strong = T::from_f64(STRONG_UPDATE);
+    if rows.iter().zip(&inv_s).any(|(m, &is)| m.r * is < strong) {
+        pending.flush(p);
+    }
     *x = x_new;
     Ok(Outcome {
         innovation,
@@ -306,45 +494,69 @@ impl<T: Real, const R: usize> Transition<'_, T, R> {
         }
     }
 
-    /// `P <- Phi P Phi^T` over the packed upper triangle. Entries with neither index among the
-    /// non-identity rows are untouched (they cannot change).
-    pub fn propagate_covariance<const N: usize>(&self, p: &mut [T]) {
+    /// `P <- Phi P Phi^T` over the packed upper triangle, after applying the pending
+    /// downdates. Entries with neither index among the non-identity rows are untouched (they
+    /// cannot change).
+    pub fn propagate_covariance<const N: usize, const K: usize>(
+        &self,
+        p: &mut [T],
+        pending: &mut Pending<T, N, K>,
+    ) {
+        pending.flush(p);
         // A = Phi_R P (R x N), from the old P, so that P can then be overwritten in place.
         let mut a = [[T::ZERO; N]; R];
-        for (ar, row) in a.iter_mut().zip(&self.phi) {
-            row.covariance_times(p, ar);
-        }
-        // New P_ij = (A Phi^T)_ij: for j an identity row, that is A_ij itself.
-        for (r, &i) in self.rows.iter().enumerate() {
+        rows_times_covariance(&self.phi, p, &mut a);
+        // New P_ij = (A Phi^T)_ij: for j an identity row, that is A_ij itself (runs of such
+        // columns between the listed ones are copied); for j listed, j >= i, a dot product
+        // (j < i was written when row j was processed).
+        for (&i, ar) in self.rows.iter().zip(&a) {
             let i = usize::from(i);
-            let Some(ar) = a.get(r) else { continue };
-            let mut next_listed = 0;
-            for j in 0..N {
-                while self
-                    .rows
-                    .get(next_listed)
-                    .is_some_and(|&k| usize::from(k) < j)
-                {
-                    next_listed += 1;
-                }
-                let listed = self
-                    .rows
-                    .get(next_listed)
-                    .is_some_and(|&k| usize::from(k) == j);
-                let value = if listed {
-                    if j < i {
-                        continue; // written when row j was processed
+            let row_i = packed_index(N, i, i);
+            let mut from = 0usize;
+            for (&l, phi_l) in self.rows.iter().zip(&self.phi) {
+                let l = usize::from(l);
+                copy_run(p, ar, i, row_i, from, l);
+                if l >= i {
+                    if let Some(pil) = p.get_mut(row_i + (l - i)) {
+                        *pil = phi_l.dot(ar);
                     }
-                    match self.phi.get(next_listed) {
-                        Some(row) => row.dot(ar),
-                        None => continue,
-                    }
-                } else {
-                    ar[j]
-                };
-                if let Some(pij) = p.get_mut(packed_index(N, i, j)) {
-                    *pij = value;
                 }
+                from = l + 1;
+            }
+            copy_run(p, ar, i, row_i, from, N);
+        }
+    }
+}
+
+/// Writes `P(i, j) = a_i[j]` for `j` in `from..to` (`row_i` is the packed index of `(i, i)`):
+/// for `j < i` the entries `(j, i)` down column `i` of the rows above (stride shrinking by one
+/// per row), for `j >= i` a contiguous run of row `i`.
+fn copy_run<T: Real, const N: usize>(
+    p: &mut [T],
+    ai: &[T; N],
+    i: usize,
+    row_i: usize,
+    from: usize,
+    to: usize,
+) {
+    let split = to.min(i).max(from);
+    if from < split {
+        let mut index = packed_index(N, from, i);
+        for (j, &v) in ai.iter().enumerate().take(split).skip(from) {
+            if let Some(pji) = p.get_mut(index) {
+                *pji = v;
+            }
+            index += N - j - 1;
+        }
+    }
+    let start = from.max(i);
+    if start < to {
+        if let (Some(dst), Some(src)) = (
+            p.get_mut(row_i + (start - i)..row_i + (to - i)),
+            ai.get(start..to),
+        ) {
+            for (d, &v) in dst.iter_mut().zip(src) {
+                *d = v;
             }
         }
     }
@@ -372,8 +584,16 @@ impl<const M: usize> SlotStates<M> {
     }
 
     /// Sets the slot's states to zero and its covariance rows to zero except its diagonal,
-    /// which becomes `variance` (a map-based initialisation, or forgetting the slot).
-    pub fn reset<T: Real, const N: usize>(&self, p: &mut [T], x: &mut [T; N], variance: [T; M]) {
+    /// which becomes `variance` (a map-based initialisation, or forgetting the slot); the
+    /// pending downdates are applied first.
+    pub fn reset<T: Real, const N: usize, const K: usize>(
+        &self,
+        p: &mut [T],
+        pending: &mut Pending<T, N, K>,
+        x: &mut [T; N],
+        variance: [T; M],
+    ) {
+        pending.flush(p);
         for (s, &var) in variance.iter().enumerate() {
             let i = self.first + s;
             if let Some(xi) = x.get_mut(i) {
@@ -391,18 +611,19 @@ impl<const M: usize> SlotStates<M> {
     /// `P_sc = (J P)_sc` for states `c` outside the slot, `P_st = J P J^T + N N^T` inside, where
     /// `J` (one sparse row per slot state, over states outside the slot) is the initialisation
     /// Jacobian with respect to the filter states and `noise = N N^T` the contribution of the
-    /// initialisation's own noise (upper triangle used).
-    pub fn initialise<T: Real, const N: usize>(
+    /// initialisation's own noise (upper triangle used). The pending downdates are applied
+    /// first.
+    pub fn initialise<T: Real, const N: usize, const K: usize>(
         &self,
         p: &mut [T],
+        pending: &mut Pending<T, N, K>,
         x: &mut [T; N],
         j: &[SparseRow<'_, T>; M],
         noise: &[[T; M]; M],
     ) {
+        pending.flush(p);
         let mut jp = [[T::ZERO; N]; M];
-        for (row, out) in j.iter().zip(jp.iter_mut()) {
-            row.covariance_times(p, out);
-        }
+        rows_times_covariance(j, p, &mut jp);
         let mut xs = [T::ZERO; M];
         for (v, row) in xs.iter_mut().zip(j) {
             *v = row.dot(x);
@@ -545,7 +766,7 @@ mod tests {
             ],
         };
         let mut p = pack(&p0);
-        t.propagate_covariance::<N>(&mut p);
+        t.propagate_covariance(&mut p, &mut Pending::<f64, N, 1>::new());
         add_entries::<f64, N>(&mut p, &[(1, 1), (1, 3), (4, 4)], &[0.5, 0.1, 0.2]);
         let mut expected = matmul(&matmul(&phi, &p0), &transpose(&phi));
         expected[1][1] += 0.5;
@@ -618,7 +839,8 @@ mod tests {
         let p0 = spd();
         let x0 = [0.1, -0.2, 0.3, 0.0, 0.05];
         let h = [[1.0, 0.0, 0.5, 0.0, 0.0], [0.0, 0.2, 0.0, -1.0, 0.3]];
-        let r = [0.4, 0.9];
+        // Noise large enough that the update is not strong (held, not applied at once).
+        let r = [40.0, 90.0];
         let y = [0.7, -0.3];
         let rows = [
             ScalarMeasurement {
@@ -638,11 +860,28 @@ mod tests {
         ];
         let mut p = pack(&p0);
         let mut x = x0;
-        let out = gated_update(&mut p, &mut x, &rows, y, 100.0).expect("update");
+        let mut pending = Pending::<f64, N, 4>::new();
+        let out = gated_update(&mut p, &mut pending, &mut x, &rows, y, 100.0).expect("update");
         let (pe, xe, nis) = dense_update(&p0, &x0, &h, r, y);
         assert!(out.accepted);
         assert!((out.nis - nis).abs() < 1e-12);
+        assert_eq!(pending.len(), 2, "the covariance step is held");
+        for (i, row) in pe.iter().enumerate() {
+            for (j, &want) in row.iter().enumerate() {
+                let e = pending.entry(&p, i, j);
+                assert!((e - want).abs() < 1e-12 * (1.0 + want.abs()));
+            }
+        }
+        pending.flush(&mut p);
+        assert!(pending.is_empty());
         close(&unpack(&p), &pe);
+
+        // A strong update (noise far below the prior innovation variance) is applied at once.
+        let mut strong = rows;
+        strong[0].r = 1e-3;
+        strong[1].r = 1e-3;
+        gated_update(&mut p, &mut pending, &mut x, &strong, [0.0, 0.0], 1e9).expect("strong");
+        assert!(pending.is_empty(), "a strong update is not held");
         for i in 0..N {
             assert!((x[i] - xe[i]).abs() < 1e-12, "x{i}");
         }
@@ -667,13 +906,14 @@ mod tests {
         }];
         let mut p = p0.clone();
         let mut x = x0;
-        let out = gated_update(&mut p, &mut x, &row, [100.0], 9.0).expect("gated");
+        let mut pending = Pending::<f64, N, 2>::new();
+        let out = gated_update(&mut p, &mut pending, &mut x, &row, [100.0], 9.0).expect("gated");
         assert!(!out.accepted);
         assert!(out.nis > 9.0);
         assert_eq!(p, p0);
         assert_eq!(x, x0);
         assert_eq!(
-            gated_update(&mut p, &mut x, &row, [f64::NAN], 9.0),
+            gated_update(&mut p, &mut pending, &mut x, &row, [f64::NAN], 9.0),
             Err(FilterError::NonFinite)
         );
         let bad = [ScalarMeasurement {
@@ -684,11 +924,12 @@ mod tests {
             r: -1e9,
         }];
         assert_eq!(
-            gated_update(&mut p, &mut x, &bad, [0.0], 9.0),
+            gated_update(&mut p, &mut pending, &mut x, &bad, [0.0], 9.0),
             Err(FilterError::NotPositive)
         );
         assert_eq!(p, p0);
         assert_eq!(x, x0);
+        assert!(pending.is_empty());
     }
 
     #[test]
@@ -710,7 +951,13 @@ mod tests {
         let noise = [[0.3, 0.1], [0.1, 0.2]];
         let mut p = pack(&p0);
         let mut x = x0;
-        slot.initialise::<f64, N>(&mut p, &mut x, &jrows, &noise);
+        slot.initialise(
+            &mut p,
+            &mut Pending::<f64, N, 1>::new(),
+            &mut x,
+            &jrows,
+            &noise,
+        );
         let jd = [[1.0, 0.0, -0.5], [0.0, 2.0, 0.0]];
         let got = unpack(&p);
         for a in 0..2 {
@@ -734,13 +981,87 @@ mod tests {
                 assert_eq!(got[i][j], p0[i][j]);
             }
         }
-        slot.reset::<f64, N>(&mut p, &mut x, [4.0, 5.0]);
+        slot.reset(&mut p, &mut Pending::<f64, N, 1>::new(), &mut x, [4.0, 5.0]);
         let got = unpack(&p);
         assert_eq!(
             (got[3][3], got[4][4], got[3][4], got[0][3]),
             (4.0, 5.0, 0.0, 0.0)
         );
         assert_eq!((x[3], x[4]), (0.0, 0.0));
+    }
+
+    /// Runs the same sequence of one- and two-component updates and predicts with a pending
+    /// buffer of `K` terms; returns the final covariance (flushed) and state.
+    fn run_sequence<const K: usize>() -> (Vec<f64>, [f64; N], usize) {
+        let rows_1 = [ScalarMeasurement {
+            h: SparseRow {
+                cols: &[0, 4],
+                vals: &[1.0, -0.3],
+            },
+            r: 0.5,
+        }];
+        let rows_2 = [
+            ScalarMeasurement {
+                h: SparseRow {
+                    cols: &[1, 2],
+                    vals: &[0.7, 1.0],
+                },
+                r: 0.2,
+            },
+            ScalarMeasurement {
+                h: SparseRow {
+                    cols: &[3],
+                    vals: &[1.0],
+                },
+                r: 0.3,
+            },
+        ];
+        let t = Transition {
+            rows: &[0u16],
+            phi: [SparseRow {
+                cols: &[0, 1],
+                vals: &[1.0, 0.1],
+            }],
+        };
+        let mut p = pack(&spd());
+        let mut x = [0.0; N];
+        let mut pending = Pending::<f64, N, K>::new();
+        let mut most_held = 0;
+        for step in 0..9 {
+            let y = 0.1 * step as f64 - 0.4;
+            if step % 3 == 2 {
+                gated_update(&mut p, &mut pending, &mut x, &rows_2, [y, -y], 1e9).expect("2");
+            } else {
+                gated_update(&mut p, &mut pending, &mut x, &rows_1, [y], 1e9).expect("1");
+            }
+            most_held = most_held.max(pending.len());
+            if step == 4 {
+                t.propagate_covariance(&mut p, &mut pending);
+                assert!(pending.is_empty(), "predict applies the held terms");
+            }
+        }
+        pending.flush(&mut p);
+        (p, x, most_held)
+    }
+
+    #[test]
+    fn held_downdates_equal_immediate_ones_whatever_the_buffer_size() {
+        let (p1, x1, held_1) = run_sequence::<1>();
+        assert_eq!(
+            held_1, 1,
+            "two-component updates pass through a one-term buffer"
+        );
+        for (p, x, held) in [
+            run_sequence::<2>(),
+            run_sequence::<3>(),
+            run_sequence::<16>(),
+        ] {
+            assert!(held > 1);
+            close(&unpack(&p), &unpack(&p1));
+            for i in 0..N {
+                assert!((x[i] - x1[i]).abs() < 1e-12, "x{i}");
+            }
+        }
     }
 
     #[test]

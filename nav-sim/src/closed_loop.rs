@@ -48,6 +48,17 @@ impl FilterClass {
         }
     }
 
+    /// [`nav_model::Model::fingerprint`] of the model file the built-in filter was generated
+    /// from (by this build): a model that differs from it would be simulated with a filter
+    /// that is not its own.
+    pub fn model_fingerprint(self) -> u64 {
+        match self {
+            Self::Navigation => filters::navigation::MODEL_FINGERPRINT,
+            Self::Tactical => filters::tactical::MODEL_FINGERPRINT,
+            Self::Mems => filters::mems::MODEL_FINGERPRINT,
+        }
+    }
+
     /// The class of a shipped model by its name (`navigation`, `tactical`, `mems`).
     pub fn from_model_name(name: &str) -> Option<Self> {
         match name {
@@ -258,28 +269,38 @@ impl Run {
         );
         let tr = i.track_rates();
         if tr.moving + tr.fixed > 0 {
-            let _ = writeln!(
-                t,
-                "{:<34} {:>12}",
-                "moving tracks banned",
-                format!(
-                    "{} / {} ({})",
-                    tr.moving_banned,
-                    tr.moving,
-                    pct(tr.detection_rate())
-                )
-            );
-            let _ = writeln!(
-                t,
-                "{:<34} {:>12}",
-                "static tracks banned",
-                format!(
-                    "{} / {} ({})",
-                    tr.fixed_banned,
-                    tr.fixed,
-                    pct(tr.false_alarm_rate())
-                )
-            );
+            let share = |banned: usize, of: usize, rate: Option<f64>| {
+                format!("{banned} / {of} ({})", pct(rate))
+            };
+            let rows = [
+                (
+                    "moving tracks banned",
+                    share(tr.moving_banned, tr.moving, tr.detection_rate()),
+                ),
+                (
+                    "static tracks banned",
+                    share(tr.fixed_banned, tr.fixed, tr.false_alarm_rate()),
+                ),
+                (
+                    "  moving / static, slot holders",
+                    format!(
+                        "{}, {}",
+                        share(
+                            tr.moving_slotted_banned,
+                            tr.moving_slotted,
+                            tr.slotted_detection_rate()
+                        ),
+                        share(
+                            tr.fixed_slotted_banned,
+                            tr.fixed_slotted,
+                            tr.slotted_false_alarm_rate()
+                        )
+                    ),
+                ),
+            ];
+            for (label, value) in rows {
+                let _ = writeln!(t, "{label:<34} {value:>12}");
+            }
         }
         t
     }
@@ -579,8 +600,11 @@ where
                 out.landmark_initialised += r.initialised;
                 out.landmark_banned += r.banned;
                 let landmarks = nav.landmarks();
-                out.integrity
-                    .camera_frame(&frame, |id| landmarks.is_banned((id & 0xffff_ffff) as u32));
+                out.integrity.camera_frame(
+                    &frame,
+                    |id| landmarks.is_banned((id & 0xffff_ffff) as u32),
+                    |id| landmarks.slot_of((id & 0xffff_ffff) as u32).is_some(),
+                );
             }
         }
     }

@@ -50,6 +50,8 @@ struct TrackRecord {
     moving: bool,
     frames: u32,
     banned: bool,
+    /// Held a filter slot in at least one frame (the navigator used it, or could have).
+    slotted: bool,
 }
 
 /// Moving-object screen figures over the tracks seen at least [`MIN_TRACK_FRAMES`] times.
@@ -63,6 +65,15 @@ pub struct TrackRates {
     pub fixed: usize,
     /// Of those, banned (false alarms).
     pub fixed_banned: usize,
+    /// Moving tracks that held a filter slot (the ones that could mislead the filter; with
+    /// more tracks in view than slots, the others are never used and need no ban).
+    pub moving_slotted: usize,
+    /// Of those, banned.
+    pub moving_slotted_banned: usize,
+    /// Static tracks that held a filter slot.
+    pub fixed_slotted: usize,
+    /// Of those, banned.
+    pub fixed_slotted_banned: usize,
 }
 
 impl TrackRates {
@@ -74,6 +85,30 @@ impl TrackRates {
     /// Share of static tracks banned (`None` without any).
     pub fn false_alarm_rate(&self) -> Option<f64> {
         (self.fixed > 0).then(|| self.fixed_banned as f64 / self.fixed as f64)
+    }
+
+    /// Share of the moving tracks that held a slot which were banned (`None` without any).
+    pub fn slotted_detection_rate(&self) -> Option<f64> {
+        (self.moving_slotted > 0)
+            .then(|| self.moving_slotted_banned as f64 / self.moving_slotted as f64)
+    }
+
+    /// Share of the static tracks that held a slot which were banned (`None` without any).
+    pub fn slotted_false_alarm_rate(&self) -> Option<f64> {
+        (self.fixed_slotted > 0)
+            .then(|| self.fixed_slotted_banned as f64 / self.fixed_slotted as f64)
+    }
+
+    /// Sum of two runs' figures.
+    pub fn add(&mut self, other: &TrackRates) {
+        self.moving += other.moving;
+        self.moving_banned += other.moving_banned;
+        self.fixed += other.fixed;
+        self.fixed_banned += other.fixed_banned;
+        self.moving_slotted += other.moving_slotted;
+        self.moving_slotted_banned += other.moving_slotted_banned;
+        self.fixed_slotted += other.fixed_slotted;
+        self.fixed_slotted_banned += other.fixed_slotted_banned;
     }
 }
 
@@ -120,16 +155,24 @@ impl IntegrityScore {
         self.false_fault_epochs += usize::from(report.fault_detected && !any_spoofed);
     }
 
-    /// Score one camera frame; `is_banned` says whether the navigator has banned a track.
-    pub fn camera_frame(&mut self, frame: &CameraFrame, is_banned: impl Fn(u64) -> bool) {
+    /// Score one camera frame; `is_banned` says whether the navigator has banned a track,
+    /// `in_slot` whether a track holds a filter slot (after the navigator saw the frame).
+    pub fn camera_frame(
+        &mut self,
+        frame: &CameraFrame,
+        is_banned: impl Fn(u64) -> bool,
+        in_slot: impl Fn(u64) -> bool,
+    ) {
         for o in &frame.observations {
             let r = self.tracks.entry(o.track_id).or_insert(TrackRecord {
                 moving: o.truth.is_moving,
                 frames: 0,
                 banned: false,
+                slotted: false,
             });
             r.frames += 1;
             r.banned |= is_banned(o.track_id);
+            r.slotted |= in_slot(o.track_id);
         }
     }
 
@@ -144,9 +187,13 @@ impl IntegrityScore {
             if r.moving {
                 t.moving += 1;
                 t.moving_banned += usize::from(r.banned);
+                t.moving_slotted += usize::from(r.slotted);
+                t.moving_slotted_banned += usize::from(r.slotted && r.banned);
             } else {
                 t.fixed += 1;
                 t.fixed_banned += usize::from(r.banned);
+                t.fixed_slotted += usize::from(r.slotted);
+                t.fixed_slotted_banned += usize::from(r.slotted && r.banned);
             }
         }
         t
@@ -233,13 +280,23 @@ mod tests {
                 time_s: f64::from(k),
                 observations,
             };
-            // Track 1 (moving) is banned from frame 5 on, track 3 at once.
-            s.camera_frame(&frame, |id| (id == 1 && k >= 5) || id == 3);
+            // Track 1 (moving) is banned from frame 5 on, track 3 at once; track 2 never
+            // gets a slot.
+            s.camera_frame(&frame, |id| (id == 1 && k >= 5) || id == 3, |id| id != 2);
         }
         let r = s.track_rates();
         assert_eq!(
             (r.moving, r.moving_banned, r.fixed, r.fixed_banned),
             (1, 1, 1, 0)
+        );
+        assert_eq!(
+            (
+                r.moving_slotted,
+                r.moving_slotted_banned,
+                r.fixed_slotted,
+                r.fixed_slotted_banned
+            ),
+            (1, 1, 0, 0)
         );
         assert_eq!(r.detection_rate(), Some(1.0));
         assert_eq!(r.false_alarm_rate(), Some(0.0));

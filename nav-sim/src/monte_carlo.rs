@@ -166,11 +166,7 @@ impl Batch {
     /// Moving-object screen figures summed over the runs.
     pub fn track_rates(&self) -> TrackRates {
         self.runs.iter().fold(TrackRates::default(), |mut t, r| {
-            let x = r.integrity.track_rates();
-            t.moving += x.moving;
-            t.moving_banned += x.moving_banned;
-            t.fixed += x.fixed;
-            t.fixed_banned += x.fixed_banned;
+            t.add(&r.integrity.track_rates());
             t
         })
     }
@@ -296,6 +292,14 @@ impl Batch {
                 t,
                 "{:<38} {:>14}",
                 "moving tracks banned / static banned",
+                format!("{:.1} % / {:.1} %", 100.0 * d, 100.0 * f)
+            );
+        }
+        if let (Some(d), Some(f)) = (tr.slotted_detection_rate(), tr.slotted_false_alarm_rate()) {
+            let _ = writeln!(
+                t,
+                "{:<38} {:>14}",
+                "  of the tracks given a filter slot",
                 format!("{:.1} % / {:.1} %", 100.0 * d, 100.0 * f)
             );
         }

@@ -63,6 +63,14 @@ fn simulate_inner(args: &SimulateArgs<'_>, io: &mut Io<'_>) -> Result<(), Refusa
             model.name
         )));
     }
+    if model.fingerprint() != class.model_fingerprint() {
+        return Err(Refusal(format!(
+            "{} differs from the models/{}.ron the simulator's built-in `{}` filter was generated from (edited since navsynth was built: the simulated sensors would follow the file, the filter would not); rebuild navsynth (`cargo build --release -p navsynth`) to simulate it",
+            args.model.display(),
+            model.name,
+            model.name
+        )));
+    }
     if args.runs == 0 {
         return Err(Refusal("--runs must be at least 1".into()));
     }

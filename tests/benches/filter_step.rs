@@ -223,7 +223,7 @@ fn compact_inputs(i: &gen::Inputs) -> compact::Inputs {
 /// full, so both store the same packed triangle in the same order).
 fn compact_filter(f: &gen::Filter) -> compact::Filter {
     assert_eq!(gen::N_COV, compact::N_COV);
-    compact::Filter::from_parts(*f.error_state(), *f.packed_covariance())
+    compact::Filter::from_parts(*f.error_state(), f.packed_covariance())
 }
 
 fn compact_cycle(s: &Scenario, inputs: &compact::Inputs, f: &mut compact::Filter) {

@@ -411,7 +411,7 @@ impl Gen<'_> {
                 #(#lets)*
                 let rows = [#(#rows),*];
                 let innovation = [#(#innovations),*];
-                packed::gated_update(&mut self.p, &mut self.x, &rows, innovation, gate::#gate)
+                packed::gated_update(&mut self.p, &mut self.pending, &mut self.x, &rows, innovation, gate::#gate)
             }
         };
         Ok((tokens, body.operations, body.fused))
@@ -469,7 +469,7 @@ impl Gen<'_> {
                     return Err(FilterError::Diverged);
                 }
                 transition.propagate_state(&mut self.x);
-                transition.propagate_covariance::<N_STATES>(&mut self.p);
+                transition.propagate_covariance(&mut self.p, &mut self.pending);
                 packed::add_entries::<#real, N_STATES>(&mut self.p, &[#(#qd_entries),*], &qd);
                 Ok(())
             }
@@ -595,7 +595,7 @@ impl Gen<'_> {
                         if !(jacobian.iter().all(|r| r.is_finite()) && noise.iter().flatten().all(|v| v.is_finite())) {
                             return Err(FilterError::Diverged);
                         }
-                        packed::SlotStates::<#pl> { first }.initialise::<#real, N_STATES>(&mut self.p, &mut self.x, &jacobian, &noise);
+                        packed::SlotStates::<#pl> { first }.initialise(&mut self.p, &mut self.pending, &mut self.x, &jacobian, &noise);
                         Ok(())
                     }
                 };
@@ -649,7 +649,7 @@ impl Gen<'_> {
                 #[doc = #reset_doc]
                 #[inline(never)]
                 fn #reset(&mut self, first: usize, variance: [#real; #pl]) {
-                    packed::SlotStates::<#pl> { first }.reset::<#real, N_STATES>(&mut self.p, &mut self.x, variance);
+                    packed::SlotStates::<#pl> { first }.reset(&mut self.p, &mut self.pending, &mut self.x, variance);
                 }
             });
             for k in 1..=b.count {
