@@ -192,6 +192,24 @@ mod tests {
     }
 
     #[test]
+    fn held_downdates_default_and_zero_is_refused() {
+        let text = |extra: &str| {
+            format!(
+                "Target(name: \"t\", rust_target: \"host\", float: F64, fpu: Double, fma: true, clock_mhz: 100.0, flash_kib: 64, ram_kib: 64, unroll: Compact{extra})"
+            )
+        };
+        let t = parse_target("t.ron", Path::new("t.ron"), &text("")).expect("default");
+        assert_eq!(t.held_downdates, DEFAULT_HELD_DOWNDATES);
+        let t = parse_target("t.ron", Path::new("t.ron"), &text(", held_downdates: 3")).expect("3");
+        assert_eq!(t.held_downdates, 3);
+        let e =
+            parse_target("t.ron", Path::new("t.ron"), &text(", held_downdates: 0")).unwrap_err();
+        assert!(e.to_string().contains("held_downdates"), "{e}");
+        let m0 = find_target("cortex-m0").expect("shipped");
+        assert_eq!(m0.held_downdates, 4);
+    }
+
+    #[test]
     fn unknown_target_lists_known_ones() {
         let e = find_target("cortex-m8").unwrap_err();
         let s = e.to_string();

@@ -297,11 +297,23 @@ fn check(path: &Path, stats: bool, io: &mut Io<'_>) -> i32 {
 pub fn targets_table() -> String {
     let mut s = format!(
         "{:<12} {:<24} {:<5} {:<7} {:<4} {:>7} {:>9} {:>8}  {}\n",
-        "target", "rust target", "float", "fpu", "fma", "MHz", "flash KiB", "RAM KiB", "code shape"
+        "target",
+        "rust target",
+        "float",
+        "fpu",
+        "fma",
+        "MHz",
+        "flash KiB",
+        "RAM KiB",
+        "code shape (held downdates)"
     );
     for t in nav_model::builtin_targets() {
+        let shape = match t.unroll {
+            nav_model::target::Unroll::Compact => format!("Compact ({})", t.held_downdates),
+            other => format!("{other:?}"),
+        };
         s.push_str(&format!(
-            "{:<12} {:<24} {:<5} {:<7} {:<4} {:>7} {:>9} {:>8}  {:?}\n",
+            "{:<12} {:<24} {:<5} {:<7} {:<4} {:>7} {:>9} {:>8}  {}\n",
             t.name,
             t.rust_target,
             format!("{:?}", t.float).to_lowercase(),
@@ -310,7 +322,7 @@ pub fn targets_table() -> String {
             t.clock_mhz,
             t.flash_kib,
             t.ram_kib,
-            t.unroll
+            shape
         ));
     }
     s
