@@ -120,37 +120,11 @@ macro_rules! host_run {
             Replay::new(&log, filter, &settings, NoMap).expect("replay");
         let counts = replay.run().expect("the host replay");
         let nav = replay.navigator();
-        let s = nav.solution();
-        let (clk, clkd) = nav.clock();
-        let q = s.attitude;
-        let mut state = BTreeMap::new();
-        for (name, v) in [
-            ("time", s.time),
-            ("lat", s.latitude),
-            ("lon", s.longitude),
-            ("h", s.height),
-            ("ve", s.velocity_enu.x),
-            ("vn", s.velocity_enu.y),
-            ("qw", q.w),
-            ("qx", q.x),
-            ("qy", q.y),
-            ("qz", q.z),
-            ("clk", clk),
-            ("clkd", clkd),
-        ] {
-            state.insert(name.to_string(), v);
-        }
-        let c = nav.compensation();
-        for (name, v) in [
-            ("gb", c.gyro_bias),
-            ("gs", c.gyro_scale),
-            ("ab", c.accel_bias),
-            ("as", c.accel_scale),
-        ] {
-            for (k, x) in v.to_array().iter().enumerate() {
-                state.insert(format!("{name}{k}"), *x);
-            }
-        }
+        let state = nav
+            .named_state()
+            .into_iter()
+            .map(|(name, v)| (name.to_string(), v))
+            .collect();
         let pdiag = (0..f::N_STATES)
             .map(|i| nav.filter().covariance(i, i).expect("diagonal").to_f64())
             .collect();

@@ -278,6 +278,46 @@ where
         self.clock
     }
 
+    /// The nominal state as named scalars in a fixed order: time, latitude, longitude, height,
+    /// east and north velocity, attitude quaternion, receiver clock offset and drift, then the
+    /// sensor compensation (`gb0..2` gyro bias, `gs` gyro scale, `ab` accelerometer bias, `as`
+    /// accelerometer scale). What a firmware reports after a replay and what its host test
+    /// compares it with.
+    pub fn named_state(&self) -> [(&'static str, f64); 24] {
+        let s = self.solution();
+        let (clk, clkd) = self.clock;
+        let q = s.attitude;
+        let c = self.compensation();
+        let [gb, gs, ab, acs] =
+            [c.gyro_bias, c.gyro_scale, c.accel_bias, c.accel_scale].map(|v| v.to_array());
+        [
+            ("time", s.time),
+            ("lat", s.latitude),
+            ("lon", s.longitude),
+            ("h", s.height),
+            ("ve", s.velocity_enu.x),
+            ("vn", s.velocity_enu.y),
+            ("qw", q.w),
+            ("qx", q.x),
+            ("qy", q.y),
+            ("qz", q.z),
+            ("clk", clk),
+            ("clkd", clkd),
+            ("gb0", gb[0]),
+            ("gb1", gb[1]),
+            ("gb2", gb[2]),
+            ("gs0", gs[0]),
+            ("gs1", gs[1]),
+            ("gs2", gs[2]),
+            ("ab0", ab[0]),
+            ("ab1", ab[1]),
+            ("ab2", ab[2]),
+            ("as0", acs[0]),
+            ("as1", acs[1]),
+            ("as2", acs[2]),
+        ]
+    }
+
     /// Filter predictions so far.
     pub fn predicts(&self) -> u64 {
         self.predicts

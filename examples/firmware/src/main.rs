@@ -210,37 +210,8 @@ fn report(replay: &Replay<'_, Timed<filter::Filter>, NoMap, SLOTS>, cycles: &Cyc
 
     // The final nominal state and covariance diagonal, as exact bit patterns.
     let nav = replay.navigator();
-    let s = nav.solution();
-    let (clk, clkd) = nav.clock();
-    let q = s.attitude;
-    let comp = nav.compensation();
-    let named: [(&str, f64); 12] = [
-        ("time", s.time),
-        ("lat", s.latitude),
-        ("lon", s.longitude),
-        ("h", s.height),
-        ("ve", s.velocity_enu.x),
-        ("vn", s.velocity_enu.y),
-        ("qw", q.w),
-        ("qx", q.x),
-        ("qy", q.y),
-        ("qz", q.z),
-        ("clk", clk),
-        ("clkd", clkd),
-    ];
-    for (name, v) in named {
+    for (name, v) in nav.named_state() {
         hprintln!("state {} {:016x}", name, v.to_bits());
-    }
-    let triads = [
-        ("gb", comp.gyro_bias),
-        ("gs", comp.gyro_scale),
-        ("ab", comp.accel_bias),
-        ("as", comp.accel_scale),
-    ];
-    for (name, v) in triads {
-        for (k, x) in v.to_array().iter().enumerate() {
-            hprintln!("state {}{} {:016x}", name, k, x.to_bits());
-        }
     }
     let f = nav.filter().inner();
     for i in 0..filter::N_STATES {
