@@ -25,9 +25,12 @@ sim --model models/tactical.ron --scenario scenarios/map-based.ron --out "$out/m
 cp "$out/map-based-run/error_vs_distance.png" docs/plots/map-based-error_vs_distance.png
 [[ "${1:-}" == plots ]] && exit 0
 
-# The source's Table 1 (100 km, GNSS for alignment then denied, map building), 20 runs each.
+# The source's Table 1 (100 km, GNSS for alignment then denied, map building), 20 runs each,
+# with the exact terrain model and with a 1 m terrain-model error.
 for c in navigation tactical mems; do
     sim --model models/$c.ron --scenario scenarios/table1.ron --runs 20 > "$out/table1-$c.txt"
+    sim --model models/$c.ron --scenario scenarios/table1-terrain-error.ron --runs 20 \
+        > "$out/table1-terrain-error-$c.txt"
 done
 # Consistency: ANEES over 50 runs per class, with GNSS and without.
 for c in navigation tactical mems; do

@@ -75,6 +75,9 @@ const ACTIVE_SLOTS: usize = 2;
 
 /// Steps a landmark lives before it is dropped and re-referenced.
 const LANDMARK_LIFE: usize = 30;
+/// Terrain gradient (dh/dE, dh/dN) under every new landmark: gentle hills, so the
+/// initialisation's slope terms run in f32 too.
+const TERRAIN_SLOPE: [f64; 2] = [0.03, -0.02];
 
 /// Filter period, s.
 const DT: f64 = 0.1;
@@ -480,7 +483,13 @@ macro_rules! class_run {
                         f64f.init_landmark_map_building(
                             slot,
                             &in64,
-                            &h::LandmarkInitInputs { u, v, h_ground },
+                            &h::LandmarkInitInputs {
+                                u,
+                                v,
+                                h_ground,
+                                slope_e: TERRAIN_SLOPE[0],
+                                slope_n: TERRAIN_SLOPE[1],
+                            },
                         )
                         .unwrap_or_else(|e| panic!("{} step {step}: f64 init: {e}", $class));
                         if f32_on {
@@ -491,6 +500,8 @@ macro_rules! class_run {
                                     u: u as f32,
                                     v: v as f32,
                                     h_ground: h_ground as f32,
+                                    slope_e: TERRAIN_SLOPE[0] as f32,
+                                    slope_n: TERRAIN_SLOPE[1] as f32,
                                 },
                             )
                             .unwrap_or_else(|e| panic!("{} step {step}: f32 init: {e}", $class));

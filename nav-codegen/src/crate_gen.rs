@@ -1352,8 +1352,9 @@ impl Gen<'_> {
 
     /// `LandmarkFilter` when the model's landmark slots fit the trait: a slot block of kind
     /// `landmark` whose 2-component `landmark` measurement takes the single vector input `P`
-    /// (the trait's `p_ref`), whose map-building initialisation takes exactly the scalar
-    /// inputs `u`, `v` (the trait's `z`) and `h_ground` (the trait's `h_ground`), and whose
+    /// (the trait's `p_ref`), whose map-building initialisation takes the scalar inputs `u`,
+    /// `v` (the trait's `z`) and `h_ground` (the trait's `h_ground`), optionally with
+    /// `slope_e` and `slope_n` (the trait's `slope`), and whose
     /// every slot has its update, both initialisations and drop. Anything else gets no impl
     /// (the inherent methods remain).
     fn landmark_impl(&self) -> TokenStream {
@@ -1386,8 +1387,14 @@ impl Gen<'_> {
         let Some(init_struct) = self.init_structs.get(&bi) else {
             return TokenStream::new();
         };
-        let Some(init_fields) = landmark_init_fields(init_struct) else {
+        let Some((init_fields, reads_slope)) = landmark_init_fields(init_struct) else {
             return TokenStream::new();
+        };
+        // A model without the slope inputs treats the terrain as level under each landmark.
+        let slope = if reads_slope {
+            quote!(slope)
+        } else {
+            quote!(_slope)
         };
         let has = |name: String| self.synthesis.functions.iter().any(|f| f.name == name);
         let complete = (1..=block.count).all(|k| {
@@ -1409,7 +1416,7 @@ impl Gen<'_> {
                 fn update_landmark(&mut self, slot: usize, inputs: &Inputs, p_ref: [#real; 3], z: [#real; 2]) -> Result<Outcome<#real, 2>, FilterError> {
                     Filter::update_landmark(self, slot, inputs, &#meas_name { #p_field: p_ref }, z)
                 }
-                fn init_landmark_map_building(&mut self, slot: usize, inputs: &Inputs, z: [#real; 2], h_ground: #real) -> Result<(), FilterError> {
+                fn init_landmark_map_building(&mut self, slot: usize, inputs: &Inputs, z: [#real; 2], h_ground: #real, #slope: [#real; 2]) -> Result<(), FilterError> {
                     Filter::init_landmark_map_building(self, slot, inputs, &#init_name { #(#init_fields),* })
                 }
                 fn init_landmark_map_based(&mut self, slot: usize, sigma_map: #real) -> Result<(), FilterError> {
@@ -1549,11 +1556,12 @@ pub(crate) fn code_form(compact: bool) -> &'static str {
     }
 }
 
-/// The field initialisers of a landmark init-input struct from the trait's `z` and
-/// `h_ground`, when its inputs are exactly the scalars `u`, `v` and `h_ground` (any order);
-/// `None` for any other input set.
-fn landmark_init_fields(init: &InputStruct) -> Option<Vec<TokenStream>> {
-    let mut seen = [false; 3];
+/// The field initialisers of a landmark init-input struct from the trait's `z`, `h_ground`
+/// and `slope`, and whether the model reads the slope: its inputs must be the scalars `u`,
+/// `v` and `h_ground`, optionally with both `slope_e` and `slope_n` (any order); `None` for
+/// any other input set.
+fn landmark_init_fields(init: &InputStruct) -> Option<(Vec<TokenStream>, bool)> {
+    let mut seen = [false; 5];
     let mut fields = Vec::new();
     for (info, field) in &init.fields {
         if info.shape != Shape::Scalar {
@@ -1563,6 +1571,8 @@ fn landmark_init_fields(init: &InputStruct) -> Option<Vec<TokenStream>> {
             "u" => (0, quote!(z[0])),
             "v" => (1, quote!(z[1])),
             "h_ground" => (2, quote!(h_ground)),
+            "slope_e" => (3, quote!(slope[0])),
+            "slope_n" => (4, quote!(slope[1])),
             _ => return None,
         };
         if std::mem::replace(&mut seen[k], true) {
@@ -1575,7 +1585,8 @@ fn landmark_init_fields(init: &InputStruct) -> Option<Vec<TokenStream>> {
             quote!(#field: #value)
         });
     }
-    seen.iter().all(|s| *s).then_some(fields)
+    let required = seen[..3].iter().all(|s| *s);
+    (required && seen[3] == seen[4]).then_some((fields, seen[3]))
 }
 
 fn group_doc(model: &Model, group: usize) -> String {
@@ -1613,25 +1624,64 @@ mod tests {
         InputStruct::new("LandmarkInitInputs", &inputs).unwrap()
     }
 
-    fn fields(inputs: &[(&str, Shape)]) -> Option<Vec<String>> {
-        landmark_init_fields(&init_struct(inputs))
-            .map(|f| f.iter().map(|t| t.to_string().replace(' ', "")).collect())
+    fn fields(inputs: &[(&str, Shape)]) -> Option<(Vec<String>, bool)> {
+        landmark_init_fields(&init_struct(inputs)).map(|(f, slope)| {
+            let f = f.iter().map(|t| t.to_string().replace(' ', "")).collect();
+            (f, slope)
+        })
     }
 
-    /// Exactly the scalars u, v, h_ground (any order) map onto the trait's `z` and
-    /// `h_ground`; any other input set means no trait impl.
+    /// The scalars u, v, h_ground (any order), optionally with both slope_e and slope_n, map
+    /// onto the trait's `z`, `h_ground` and `slope`; any other input set means no trait impl.
     #[test]
     fn only_the_u_v_h_ground_init_fits_the_trait() {
         use Shape::{Scalar, Vector};
         assert_eq!(
             fields(&[("u", Scalar), ("v", Scalar), ("h_ground", Scalar)]),
-            Some(vec!["u:z[0]".into(), "v:z[1]".into(), "h_ground".into()])
+            Some((
+                vec!["u:z[0]".into(), "v:z[1]".into(), "h_ground".into()],
+                false
+            ))
         );
         assert_eq!(
             fields(&[("h_ground", Scalar), ("v", Scalar), ("u", Scalar)]),
-            Some(vec!["h_ground".into(), "v:z[1]".into(), "u:z[0]".into()])
+            Some((
+                vec!["h_ground".into(), "v:z[1]".into(), "u:z[0]".into()],
+                false
+            ))
+        );
+        assert_eq!(
+            fields(&[
+                ("u", Scalar),
+                ("slope_n", Scalar),
+                ("v", Scalar),
+                ("h_ground", Scalar),
+                ("slope_e", Scalar),
+            ]),
+            Some((
+                vec![
+                    "u:z[0]".into(),
+                    "slope_n:slope[1]".into(),
+                    "v:z[1]".into(),
+                    "h_ground".into(),
+                    "slope_e:slope[0]".into(),
+                ],
+                true
+            ))
         );
         for other in [
+            &[
+                ("u", Scalar),
+                ("v", Scalar),
+                ("h_ground", Scalar),
+                ("slope_e", Scalar),
+            ][..],
+            &[
+                ("u", Scalar),
+                ("v", Scalar),
+                ("slope_e", Scalar),
+                ("slope_n", Scalar),
+            ][..],
             &[("u", Scalar), ("v", Scalar)][..],
             &[("u", Scalar), ("v", Scalar), ("depth", Scalar)][..],
             &[

@@ -5,7 +5,8 @@
 //! receivers without an INS, and error statistics against truth.
 //!
 //! - Importers: RINEX 2.x/3.x observation and GPS navigation files ([`rinex`]), the Android
-//!   Decimeter Challenge derived CSV and its ground truth ([`android`]), EuRoC V1_01_easy IMU,
+//!   Decimeter Challenge 2021 derived CSV and 2022 device_gnss CSV (with pseudorange rates),
+//!   each with its ground truth ([`android`]), EuRoC V1_01_easy IMU,
 //!   feature tracks and Vicon truth into navlog ([`euroc`]), navsynth's own replay
 //!   log, navlog, in both directions ([`navlog`]); [`source`] picks one by the file's content.
 //!   All of them produce [`measurement::GnssEpoch`]s; what they cannot use is a counted,

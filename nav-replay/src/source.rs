@@ -1,7 +1,8 @@
 //! Which importer a log needs, by its content: navlog (magic `NAVLOG`), RINEX observations
-//! (with their navigation file), or an Android derived CSV; plus the truth file, if any.
+//! (with their navigation file), an Android derived CSV (2021) or device_gnss CSV (2022); plus
+//! the truth file, if any.
 
-use crate::android::{read_derived, read_ground_truth};
+use crate::android::{read_derived, read_device_gnss, read_ground_truth, read_ground_truth_2022};
 use crate::measurement::{GnssEpoch, SkippedMeasurement};
 use crate::navlog::read_gnss_log;
 use crate::rinex::{epochs::gnss_epochs, nav::read_navigation, obs::read_observations};
@@ -52,6 +53,34 @@ fn sibling_navigation(obs: &Path) -> Option<PathBuf> {
     p.exists().then_some(p)
 }
 
+/// An Android log as the solver takes it. The file's delays are applied by the importer, so
+/// the runtime's atmosphere models stay off.
+fn android_log(
+    kind: &'static str,
+    a: crate::android::AndroidLog,
+    mask_rad: f64,
+    notes: &mut Vec<String>,
+) -> LoadedLog {
+    if !a.out_of_order_lines.is_empty() {
+        notes.push(format!(
+            "rows out of time order skipped at lines {:?}",
+            a.out_of_order_lines
+        ));
+    }
+    LoadedLog {
+        kind,
+        epochs: a.epochs,
+        skipped: a.skipped,
+        prediction: PredictionConfig {
+            elevation_mask_rad: mask_rad,
+            ionosphere: None,
+            troposphere: false,
+        },
+        truth: Truth::None,
+        notes: Vec::new(),
+    }
+}
+
 /// Read `log` (and `nav`, `truth` where they apply) with elevation mask `mask_deg`.
 pub fn load(
     log: &Path,
@@ -90,26 +119,20 @@ pub fn load(
     } else if String::from_utf8_lossy(&bytes[..bytes.len().min(400)])
         .contains("millisSinceGpsEpoch")
     {
-        let a = read_derived(log)?;
-        if !a.out_of_order_lines.is_empty() {
-            notes.push(format!(
-                "rows out of time order skipped at lines {:?}",
-                a.out_of_order_lines
-            ));
-        }
-        LoadedLog {
-            kind: "android-derived-csv",
-            epochs: a.epochs,
-            skipped: a.skipped,
-            // The file's delays are applied by the importer: the runtime's models stay off.
-            prediction: PredictionConfig {
-                elevation_mask_rad: mask,
-                ionosphere: None,
-                troposphere: false,
-            },
-            truth: Truth::None,
-            notes: Vec::new(),
-        }
+        android_log("android-derived-csv", read_derived(log)?, mask, &mut notes)
+    } else if String::from_utf8_lossy(&bytes[..bytes.len().min(2000)])
+        .lines()
+        .next()
+        .is_some_and(|l| {
+            l.starts_with("MessageType,") && l.contains("ArrivalTimeNanosSinceGpsEpoch")
+        })
+    {
+        android_log(
+            "android-device-gnss-csv",
+            read_device_gnss(log)?,
+            mask,
+            &mut notes,
+        )
     } else if String::from_utf8_lossy(&bytes[..bytes.len().min(81)]).contains("RINEX") {
         let obs = read_observations(log).map_err(|e| e.to_string())?;
         let nav_path = match nav
@@ -163,7 +186,7 @@ pub fn load(
         }
     } else {
         return Err(format!(
-            "{}: not a navlog, a RINEX observation file or an Android *_derived.csv",
+            "{}: not a navlog, a RINEX observation file, an Android *_derived.csv or a device_gnss.csv",
             log.display()
         ));
     };
@@ -177,6 +200,17 @@ pub fn load(
         {
             Truth::Track(
                 read_ground_truth(t)?
+                    .into_iter()
+                    .map(|s| (s.time, s.position_ecef))
+                    .collect(),
+            )
+        } else if text
+            .lines()
+            .next()
+            .is_some_and(|l| l.contains("UnixTimeMillis"))
+        {
+            Truth::Track(
+                read_ground_truth_2022(t)?
                     .into_iter()
                     .map(|s| (s.time, s.position_ecef))
                     .collect(),

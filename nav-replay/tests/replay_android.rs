@@ -1,7 +1,10 @@
-//! End to end: Android phones of the Google Smartphone Decimeter Challenge 2021 through the
-//! generated moving-receiver filter (models/gnss-pv.ron), f64 and the cortex-m4f f32 code.
+//! End to end: Android phones of the Google Smartphone Decimeter Challenge 2021 and 2022
+//! through the generated moving-receiver filter (models/gnss-pv.ron), f64 and the cortex-m4f
+//! f32 code.
 
-use nav_replay::android::{read_derived, read_ground_truth};
+use nav_replay::android::{
+    read_derived, read_device_gnss, read_ground_truth, read_ground_truth_2022,
+};
 use nav_replay::report::truth_stats;
 use nav_replay::run::{departure, run, Precision, ReceiverModel, RunSettings};
 use nav_replay::source::Truth;
@@ -27,19 +30,18 @@ fn settings() -> RunSettings {
     }
 }
 
+/// The moving-receiver filter over `epochs`, f64.
+fn run_f64(epochs: &[nav_replay::measurement::GnssEpoch]) -> nav_replay::run::RunOutput {
+    run(ReceiverModel::Moving, Precision::F64, &settings(), epochs).unwrap()
+}
+
 /// Pixel 4 XL, 1430 s of strong multipath: every epoch is solved, fault detection excludes
 /// satellites (reported), the filter's gate refuses under 5 % of what is left, the f32 code
 /// stays within a centimetre of the f64 run, and the replay is far faster than real time.
 #[test]
 fn pixel4xl_completes_and_reports_exclusions() {
     let log = read_derived(&data("Pixel4XL_derived.csv")).unwrap();
-    let out = run(
-        ReceiverModel::Moving,
-        Precision::F64,
-        &settings(),
-        &log.epochs,
-    )
-    .unwrap();
+    let out = run_f64(&log.epochs);
     assert_eq!(out.solutions.len(), 286);
     assert!(out.refused.is_empty());
     let excluded: usize = out.solutions.iter().map(|s| s.excluded.len()).sum();
@@ -77,16 +79,34 @@ fn pixel4xl_completes_and_reports_exclusions() {
 fn pixel4_horizontal_error_against_truth() {
     let log = read_derived(&data("Pixel4_derived.csv")).unwrap();
     let truth = read_ground_truth(&data("Pixel4_ground_truth.csv")).unwrap();
-    let out = run(
-        ReceiverModel::Moving,
-        Precision::F64,
-        &settings(),
-        &log.epochs,
-    )
-    .unwrap();
+    let out = run_f64(&log.epochs);
     let track = Truth::Track(truth.iter().map(|t| (t.time, t.position_ecef)).collect());
     let s = truth_stats(&out.solutions, &track).unwrap();
     println!("Pixel 4: {s:?}");
     assert_eq!(s.epochs, 7);
     assert!(s.horizontal_rms_m < 10.0, "{s:?}");
+}
+
+/// The 2022 excerpt (raw GnssMeasurement fields, 6 epochs of a phone standing still, with
+/// truth): the pseudorange rates are used, the solution's speed ends under 0.5 m/s (measured:
+/// 0.27 m/s; the truth's is 2 mm/s, and models/gnss-pv.ron lets a car accelerate at 3 m/s^2 per
+/// sqrt(Hz)), and the horizontal error has a figure.
+#[test]
+fn device_gnss_2022_uses_rates_against_truth() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data/android-gnss/google_decimeter_2022");
+    let log = read_device_gnss(&dir.join("device_gnss.csv")).unwrap();
+    let truth = read_ground_truth_2022(&dir.join("ground_truth.csv")).unwrap();
+    let out = run_f64(&log.epochs);
+    assert_eq!(out.solutions.len(), 6);
+    let rates: usize = out.solutions.iter().map(|s| s.rates_used).sum();
+    assert!(rates > 60, "{rates} rates used");
+    let track = Truth::Track(truth.iter().map(|t| (t.time, t.position_ecef)).collect());
+    let s = truth_stats(&out.solutions, &track).unwrap();
+    let last = out.solutions.last().unwrap();
+    let speed = last.velocity_enu.x.hypot(last.velocity_enu.y);
+    println!("2022 excerpt: {s:?}, {rates} rates, final speed {speed:.3} m/s");
+    assert_eq!(s.epochs, 6);
+    assert!(s.horizontal_rms_m < 10.0, "{s:?}");
+    assert!(speed < 0.5, "the phone stands still: {speed} m/s");
 }

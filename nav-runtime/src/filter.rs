@@ -124,8 +124,12 @@ pub trait LandmarkFilter: ErrorStateFilter {
         z: [Self::Real; 2],
     ) -> Result<Outcome<Self::Real, 2>, FilterError>;
     /// Map-building initialisation of `slot` at first sight of its landmark, from what the
-    /// model's initialisation needs: the normalised image point `z` of that first sight and
-    /// the terrain height `h_ground` (m, same datum as the INS altitude) under the landmark.
+    /// model's initialisation needs: the normalised image point `z` of that first sight, the
+    /// terrain height `h_ground` (m, same datum as the INS altitude) under the landmark and the
+    /// terrain's gradient `slope` there (dh/dE, dh/dN; zero on level ground). The terrain model
+    /// is read where the INS puts the ground point, so its height is off by the slope times the
+    /// INS horizontal position error: models that declare the `slope_e` and `slope_n` inputs
+    /// carry that correlation, others ignore `slope`.
     ///
     /// The runtime references the landmark from the same sighting: the camera ray through `z`
     /// from the INS pose in `inputs`, intersected with the terrain at `h_ground`
@@ -139,6 +143,7 @@ pub trait LandmarkFilter: ErrorStateFilter {
         inputs: &Self::Inputs,
         z: [Self::Real; 2],
         h_ground: Self::Real,
+        slope: [Self::Real; 2],
     ) -> Result<(), FilterError>;
     /// Map-based initialisation: a landmark from an a-priori map with its own accuracy
     /// (`sigma_map`, metres, per axis), uncorrelated with everything else.

@@ -181,6 +181,31 @@ pub fn ray_terrain_intersection<T: Real>(
     Ok(p.to_array())
 }
 
+/// The terrain under a sighting, as the terrain model gives it at the ground point the INS
+/// pose puts the camera ray on.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TerrainSample<T> {
+    /// Height (m, same datum as the INS altitude).
+    pub height: T,
+    /// Gradient (dh/dE, dh/dN), m per m: how far the height is off per metre of INS
+    /// horizontal position error (see [`LandmarkFilter::init_landmark_map_building`]).
+    pub slope: [T; 2],
+}
+
+impl<T: Real> TerrainSample<T> {
+    /// Level terrain at `height`.
+    pub fn level(height: T) -> Self {
+        Self {
+            height,
+            slope: [T::ZERO; 2],
+        }
+    }
+
+    fn is_finite(&self) -> bool {
+        self.height.is_finite() && self.slope.iter().all(|v| v.is_finite())
+    }
+}
+
 /// Track-id -> slot table for `N` slots.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LandmarkManager<T, const N: usize> {
@@ -256,7 +281,7 @@ impl<T: Real, const N: usize> LandmarkManager<T, N> {
 
     /// Handle one sighting of `track_id` at normalised image point `z` in the current frame:
     /// an existing track returns its slot; a new one gets a free slot, initialised from the
-    /// map (`map`) or by map building (ray from `pose` to the terrain at `terrain_height`)
+    /// map (`map`) or by map building (ray from `pose` to the terrain at `terrain.height`)
     /// as the mode says.
     ///
     /// `inputs` are the filter's inputs for the same instant as `pose`.
@@ -271,10 +296,10 @@ impl<T: Real, const N: usize> LandmarkManager<T, N> {
         track_id: u32,
         z: [T; 2],
         map: &M,
-        terrain_height: T,
+        terrain: TerrainSample<T>,
     ) -> Result<Sighting<T>, LandmarkError> {
         Self::check_capacity::<F>()?;
-        if !(z.iter().all(|v| v.is_finite()) && pose.is_finite() && terrain_height.is_finite()) {
+        if !(z.iter().all(|v| v.is_finite()) && pose.is_finite() && terrain.is_finite()) {
             return Err(LandmarkError::NonFinite);
         }
         if self.is_banned(track_id) {
@@ -312,9 +337,15 @@ impl<T: Real, const N: usize> LandmarkManager<T, N> {
                 (entry.position, ReferenceSource::Map, true)
             }
             None => {
-                let p = ray_terrain_intersection(pose, &self.camera_to_body, z, terrain_height)?;
+                let p = ray_terrain_intersection(pose, &self.camera_to_body, z, terrain.height)?;
                 // The filter derives the error of `p` from the same sighting.
-                filter.init_landmark_map_building(slot, inputs, z, terrain_height)?;
+                filter.init_landmark_map_building(
+                    slot,
+                    inputs,
+                    z,
+                    terrain.height,
+                    terrain.slope,
+                )?;
                 (p, ReferenceSource::Built, false)
             }
         };
@@ -482,24 +513,25 @@ mod tests {
 
     #[test]
     fn modes_initialise_from_map_or_by_building() {
+        let level = TerrainSample::level(500.0);
         let p = pose();
         let mut f = filter();
         let mut m = LandmarkManager::<f64, 3>::new(LandmarkMode::Combined, nadir(), 2);
         m.begin_frame();
         let a = m
-            .observe(&mut f, &p, &p, 7, [0.0, 0.0], &map, 500.0)
+            .observe(&mut f, &p, &p, 7, [0.0, 0.0], &map, level)
             .unwrap();
         assert!(a.initialised && a.use_now);
         assert_eq!(m.entry(a.slot).unwrap().source, ReferenceSource::Map);
         assert_eq!(f.covariance(5 + 3 * a.slot, 5 + 3 * a.slot), Some(0.25));
         let direct = {
             let mut g = f.clone();
-            g.init_landmark_map_building(1, &p, [0.1, 0.0], 500.0)
+            g.init_landmark_map_building(1, &p, [0.1, 0.0], 500.0, [0.0; 2])
                 .unwrap();
             g
         };
         let b = m
-            .observe(&mut f, &p, &p, 500, [0.1, 0.0], &map, 500.0)
+            .observe(&mut f, &p, &p, 500, [0.1, 0.0], &map, level)
             .unwrap();
         assert!(b.initialised && !b.use_now);
         // The manager hands the filter the sighting and terrain height it built the
@@ -508,7 +540,7 @@ mod tests {
         assert_eq!(m.entry(b.slot).unwrap().source, ReferenceSource::Built);
         // Seen again: same slot, usable.
         let again = m
-            .observe(&mut f, &p, &p, 500, [0.1, 0.0], &map, 500.0)
+            .observe(&mut f, &p, &p, 500, [0.1, 0.0], &map, level)
             .unwrap();
         assert_eq!(
             (again.slot, again.initialised, again.use_now),
@@ -519,12 +551,12 @@ mod tests {
         let before = f.clone();
         let mut g = filter();
         assert_eq!(
-            mb.observe(&mut g, &p, &p, 500, [0.0; 2], &map, 500.0),
+            mb.observe(&mut g, &p, &p, 500, [0.0; 2], &map, level),
             Err(LandmarkError::NotInMap)
         );
         let mut build = LandmarkManager::<f64, 3>::new(LandmarkMode::MapBuilding, nadir(), 2);
         let s = build
-            .observe(&mut g, &p, &p, 7, [0.0; 2], &map, 500.0)
+            .observe(&mut g, &p, &p, 7, [0.0; 2], &map, level)
             .unwrap();
         assert_eq!(build.entry(s.slot).unwrap().source, ReferenceSource::Built);
         assert_eq!(f, before);
@@ -532,58 +564,60 @@ mod tests {
 
     #[test]
     fn full_table_unknown_track_and_bad_input_change_nothing() {
+        let level = TerrainSample::level(500.0);
         let p = pose();
         let mut f = filter();
         let mut m = LandmarkManager::<f64, 3>::new(LandmarkMode::MapBased, nadir(), 2);
         for id in 0..3 {
-            m.observe(&mut f, &p, &p, id, [0.0; 2], &map, 500.0)
+            m.observe(&mut f, &p, &p, id, [0.0; 2], &map, level)
                 .unwrap();
         }
         let (f0, m0) = (f.clone(), m.clone());
         assert_eq!(
-            m.observe(&mut f, &p, &p, 3, [0.0; 2], &map, 500.0),
+            m.observe(&mut f, &p, &p, 3, [0.0; 2], &map, level),
             Err(LandmarkError::TableFull)
         );
         assert_eq!(m.end_track(&mut f, 42), Err(LandmarkError::UnknownTrack));
         assert_eq!(
-            m.observe(&mut f, &p, &p, 1, [f64::NAN, 0.0], &map, 500.0),
+            m.observe(&mut f, &p, &p, 1, [f64::NAN, 0.0], &map, level),
             Err(LandmarkError::NonFinite)
         );
         let mut bad = p;
         bad.h = f64::INFINITY;
         assert_eq!(
-            m.observe(&mut f, &p, &bad, 9, [0.0; 2], &map, 500.0),
+            m.observe(&mut f, &p, &bad, 9, [0.0; 2], &map, level),
             Err(LandmarkError::NonFinite)
         );
         assert_eq!((&f, &m), (&f0, &m0));
         // More manager slots than filter slots is refused.
         let mut big = LandmarkManager::<f64, 4>::new(LandmarkMode::MapBased, nadir(), 2);
         assert_eq!(
-            big.observe(&mut f, &p, &p, 1, [0.0; 2], &map, 500.0),
+            big.observe(&mut f, &p, &p, 1, [0.0; 2], &map, level),
             Err(LandmarkError::TooManySlots)
         );
     }
 
     #[test]
     fn slots_are_recycled_when_tracks_end_or_go_stale() {
+        let level = TerrainSample::level(500.0);
         let p = pose();
         let mut f = filter();
         let mut m = LandmarkManager::<f64, 3>::new(LandmarkMode::MapBased, nadir(), 2);
         m.begin_frame();
         for id in 0..3 {
-            m.observe(&mut f, &p, &p, id, [0.0; 2], &map, 500.0)
+            m.observe(&mut f, &p, &p, id, [0.0; 2], &map, level)
                 .unwrap();
         }
         let freed = m.end_track(&mut f, 1).unwrap();
         assert!(!f.slot_in_use(freed));
         let s = m
-            .observe(&mut f, &p, &p, 10, [0.0; 2], &map, 500.0)
+            .observe(&mut f, &p, &p, 10, [0.0; 2], &map, level)
             .unwrap();
         assert_eq!(s.slot, freed);
         // Track 0 keeps being seen; 2 and 10 go stale after more than 2 unseen frames.
         for _ in 0..3 {
             m.begin_frame();
-            m.observe(&mut f, &p, &p, 0, [0.0; 2], &map, 500.0).unwrap();
+            m.observe(&mut f, &p, &p, 0, [0.0; 2], &map, level).unwrap();
             assert_eq!(m.expire_stale(&mut f).unwrap() & 1, 0);
         }
         assert_eq!(m.occupied(), 1);
@@ -591,7 +625,7 @@ mod tests {
         // A banned track is refused from then on.
         m.ban_track(&mut f, 0).unwrap();
         assert_eq!(
-            m.observe(&mut f, &p, &p, 0, [0.0; 2], &map, 500.0),
+            m.observe(&mut f, &p, &p, 0, [0.0; 2], &map, level),
             Err(LandmarkError::BannedTrack)
         );
         assert_eq!(m.occupied(), 0);

@@ -22,6 +22,7 @@ use crate::integrity::{
 };
 use crate::landmarks::{
     ray_terrain_intersection, LandmarkError, LandmarkManager, LandmarkMap, LandmarkMode,
+    TerrainSample,
 };
 use crate::math::{Mat3, Real, Vec3};
 
@@ -130,6 +131,9 @@ pub struct ImageObservation {
     /// Terrain height (m, the INS altitude's datum) under the landmark, for map building
     /// (e.g. a terrain model looked up at the ray's ground point).
     pub terrain_height_m: f64,
+    /// The terrain model's gradient (dh/dE, dh/dN) at that point; zero on level ground. It
+    /// tells the filter how the height errs when the INS position does.
+    pub terrain_slope: [f64; 2],
 }
 
 /// What one GNSS epoch did.
@@ -565,7 +569,10 @@ where
                 obs.track_id,
                 z,
                 map,
-                real(obs.terrain_height_m),
+                TerrainSample {
+                    height: real(obs.terrain_height_m),
+                    slope: obs.terrain_slope.map(real),
+                },
             ) else {
                 report.skipped += 1;
                 continue;

@@ -384,6 +384,7 @@ where
                     track_id: 0,
                     z: [0.0; 2],
                     terrain_height_m: 0.0,
+                    terrain_slope: [0.0; 2],
                 };
                 let mut list = [empty; MAX_OBSERVATIONS];
                 let mut n = 0;
@@ -397,6 +398,8 @@ where
                             track_id: t.track_id,
                             z: t.z,
                             terrain_height_m: terrain,
+                            // The log carries heights only: level ground under each track.
+                            terrain_slope: [0.0; 2],
                         };
                         n += 1;
                     }

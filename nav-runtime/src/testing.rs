@@ -518,11 +518,12 @@ impl<T: Real, const L: usize, const S: usize> LandmarkFilter for ReferenceFilter
         inputs: &NavSnapshot<T>,
         z: [T; 2],
         h_ground: T,
+        slope: [T; 2],
     ) -> Result<(), FilterError> {
         if slot >= L || self.in_use[slot] {
             return Err(FilterError::BadSlot);
         }
-        if !(inputs.is_finite() && all_finite(&z) && h_ground.is_finite()) {
+        if !(inputs.is_finite() && all_finite(&z) && h_ground.is_finite() && all_finite(&slope)) {
             return Err(FilterError::NonFinite);
         }
         let a = self.camera_to_ecef(inputs);
@@ -547,8 +548,14 @@ impl<T: Real, const L: usize, const S: usize> LandmarkFilter for ReferenceFilter
                 g.m[r][c] -= ray.to_array()[r] * up.to_array()[c] / up_ray;
             }
         }
-        let m = g.mul_mat(&c1); // d(dR)/d(dr_enu)
+        let mut m = g.mul_mat(&c1); // d(dR)/d(dr_enu)
         let terrain = ray.scale(T::ONE / up_ray); // d(dR)/d(terrain height error)
+                                                  // The terrain height was read where the INS puts the ground point: its error is the
+                                                  // slope times the horizontal position error, moving the reference along the ray.
+        for r in 0..3 {
+            m.m[r][0] += terrain.to_array()[r] * slope[0];
+            m.m[r][1] += terrain.to_array()[r] * slope[1];
+        }
         let ga = g.mul_mat(&a); // columns 0, 1 times t: d(dR)/d(z)
         let b = BASE_STATES + 3 * slot;
         let mut x = self.x;
@@ -796,7 +803,8 @@ mod tests {
             cam + ray.scale(t)
         };
         let p_ref = intersect(Vec3::from_array(s.r_e)).to_array();
-        f.init_landmark_map_building(0, &s, z, s.h - 300.0).unwrap();
+        f.init_landmark_map_building(0, &s, z, s.h - 300.0, [0.0, 0.0])
+            .unwrap();
         // Oracle: a camera error of 1 m east moves the intersection by ...
         let shifted = intersect(Vec3::from_array(s.r_e) + c1.col(0));
         let expected = shifted - Vec3::from_array(p_ref);
@@ -807,14 +815,20 @@ mod tests {
             assert!((got - expected.to_array()[r]).abs() < 1e-9, "{r}: {got}");
         }
         assert_eq!(
-            f.init_landmark_map_building(0, &s, z, s.h - 300.0),
+            f.init_landmark_map_building(0, &s, z, s.h - 300.0, [0.0, 0.0]),
             Err(FilterError::BadSlot)
         );
         // Terrain above the camera: refused, nothing changes.
         let before = f.clone();
         assert_eq!(
-            f.init_landmark_map_building(1, &s, z, s.h + 10.0),
+            f.init_landmark_map_building(1, &s, z, s.h + 10.0, [0.0, 0.0]),
             Err(FilterError::NotPositive)
+        );
+        assert_eq!(f, before);
+        // A non-finite slope: refused, nothing changes.
+        assert_eq!(
+            f.init_landmark_map_building(1, &s, z, s.h - 300.0, [f64::NAN, 0.0]),
+            Err(FilterError::NonFinite)
         );
         assert_eq!(f, before);
     }
@@ -822,15 +836,18 @@ mod tests {
     /// The whole initial covariance of a built slot equals the first-order propagation of
     /// the position, image-point and terrain-height uncertainties through the runtime's own
     /// reference computation, `ray_terrain_intersection`, differentiated by central
-    /// differences (independent of the filter's analytic G matrix).
+    /// differences (independent of the filter's analytic G matrix). The terrain slopes: a
+    /// position error also moves the point where the terrain model is read, so the height
+    /// the reference is built on moves by the slope times that error.
     #[test]
     fn map_building_covariance_matches_differences_of_the_runtime_reference() {
         use crate::landmarks::ray_terrain_intersection;
         let cfg = config();
         let mut f = Ref3::new(cfg).unwrap();
         let s = snapshot();
-        let (z, h_ground) = ([0.05, -0.08], 512.0);
-        f.init_landmark_map_building(2, &s, z, h_ground).unwrap();
+        let (z, h_ground, slope) = ([0.05, -0.08], 512.0, [0.03, -0.05]);
+        f.init_landmark_map_building(2, &s, z, h_ground, slope)
+            .unwrap();
         let reference = |pose: &NavSnapshot<f64>, z: [f64; 2], hg: f64| {
             Vec3::from_array(ray_terrain_intersection(pose, &cfg.camera_to_body, z, hg).unwrap())
         };
@@ -848,7 +865,8 @@ mod tests {
                 if k == 2 {
                     p.h += sign * step;
                 }
-                reference(&p, z, h_ground)
+                let read_at = if k < 2 { slope[k] } else { 0.0 };
+                reference(&p, z, h_ground + sign * step * read_at)
             };
             let d = (shift(1.0) - shift(-1.0)).scale(1.0 / (2.0 * step));
             columns.push(d.scale(cfg.initial_position_sigma));

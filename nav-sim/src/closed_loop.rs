@@ -120,6 +120,11 @@ pub struct Run {
     pub landmark_banned: usize,
     /// The integrity monitor's decisions scored against the injected faults.
     pub integrity: IntegrityScore,
+    /// The gyro biases the simulated IMU drew for this run (body axes, at the first sample),
+    /// in units of the profile's gyro bias sigma. A GNSS-denied map-building flight cannot
+    /// observe heading, so the vertical (z) one sets how far its error drifts: a run that ends
+    /// outside 3 sigma is judged against this draw.
+    pub gyro_bias_draw_sigmas: [f64; 3],
 }
 
 impl Run {
@@ -389,10 +394,63 @@ fn horizontal_nees<F: ErrorStateFilter<Real = f64>>(
     normalized_squared_error(&error, &cov).ok()
 }
 
-/// The scenario's terrain as a terrain model over geodetic positions (the same east/north grid
-/// as the landmark generator: metres from the start along the meridian and the parallel).
+/// Refinements of a camera ray's intersection with the terrain model: each moves the ground
+/// point by the slope times the previous height error, so the error shrinks by the slope times
+/// the ray's tangent per step (0.04 x 1 on the steepest Table 1 hills: 4 steps leave 3e-6 of
+/// the first 10 m).
+const TERRAIN_REFINEMENTS: usize = 4;
+
+/// Plane waves in a terrain-model error field: enough for a near-Gaussian field (the sum's
+/// excess kurtosis is -1.5 / this).
+const TERRAIN_ERROR_WAVES: usize = 64;
+
+/// A smooth random field with a Gaussian correlation, as a sum of random plane waves
+/// (random Fourier features): `sigma sqrt(2 / K) sum cos(k_i . x + phi_i)` with each
+/// wavenumber component drawn from N(0, 1 / L^2), which makes the correlation
+/// `exp(-r^2 / (2 L^2))`.
+struct ErrorField {
+    scale: f64,
+    waves: Vec<([f64; 2], f64)>,
+}
+
+impl ErrorField {
+    fn new(e: &crate::scenario::TerrainModelError, seed: u64) -> Self {
+        let mut rng = crate::random::stream(seed, crate::random::Purpose::TerrainModel);
+        let waves = (0..TERRAIN_ERROR_WAVES)
+            .map(|_| {
+                let k = [
+                    crate::random::gaussian(&mut rng, 1.0 / e.correlation_m),
+                    crate::random::gaussian(&mut rng, 1.0 / e.correlation_m),
+                ];
+                let phase = 2.0 * std::f64::consts::PI * rand::Rng::random::<f64>(&mut rng);
+                (k, phase)
+            })
+            .collect();
+        Self {
+            scale: e.sigma_m * (2.0 / TERRAIN_ERROR_WAVES as f64).sqrt(),
+            waves,
+        }
+    }
+
+    /// The error and its gradient at (`east`, `north`).
+    fn at(&self, east: f64, north: f64) -> (f64, [f64; 2]) {
+        let (mut h, mut g) = (0.0, [0.0; 2]);
+        for (k, phase) in &self.waves {
+            let (s, c) = (k[0] * east + k[1] * north + phase).sin_cos();
+            h += c;
+            g[0] -= k[0] * s;
+            g[1] -= k[1] * s;
+        }
+        (self.scale * h, [self.scale * g[0], self.scale * g[1]])
+    }
+}
+
+/// The navigator's terrain model over geodetic positions: the scenario's terrain plus the
+/// scenario's terrain-model error, if any (the same east/north grid as the landmark
+/// generator: metres from the start along the meridian and the parallel).
 struct Dem<'a> {
     scenario: &'a Scenario,
+    error: Option<ErrorField>,
     lat0: f64,
     lon0: f64,
     north_scale: f64,
@@ -400,10 +458,14 @@ struct Dem<'a> {
 }
 
 impl<'a> Dem<'a> {
-    fn new(scenario: &'a Scenario, start: &Geodetic) -> Self {
+    fn new(scenario: &'a Scenario, start: &Geodetic, seed: u64) -> Self {
         let lat = start.latitude_rad;
         Self {
             scenario,
+            error: scenario
+                .terrain_model_error
+                .as_ref()
+                .map(|e| ErrorField::new(e, seed)),
             lat0: lat,
             lon0: start.longitude_rad,
             north_scale: meridian_radius(lat),
@@ -411,11 +473,25 @@ impl<'a> Dem<'a> {
         }
     }
 
-    fn height(&self, lat: f64, lon: f64) -> f64 {
+    /// East and north of the start, m, on the grid.
+    fn grid(&self, lat: f64, lon: f64) -> (f64, f64) {
         let dlon = libm::remainder(lon - self.lon0, 2.0 * std::f64::consts::PI);
-        self.scenario
-            .terrain
-            .height_m(dlon * self.east_scale, (lat - self.lat0) * self.north_scale)
+        (dlon * self.east_scale, (lat - self.lat0) * self.north_scale)
+    }
+
+    fn height(&self, lat: f64, lon: f64) -> f64 {
+        let (e, n) = self.grid(lat, lon);
+        let error = self.error.as_ref().map_or(0.0, |f| f.at(e, n).0);
+        self.scenario.terrain.height_m(e, n) + error
+    }
+
+    /// The gradient (dh/dE, dh/dN); the grid's metres are the local ones to the grid's own
+    /// distortion (1e-3 over 100 km), which is far below what the slope term needs.
+    fn slope(&self, lat: f64, lon: f64) -> [f64; 2] {
+        let (e, n) = self.grid(lat, lon);
+        let slope = self.scenario.terrain.slope(e, n);
+        let error = self.error.as_ref().map_or([0.0; 2], |f| f.at(e, n).1);
+        [slope[0] + error[0], slope[1] + error[1]]
     }
 }
 
@@ -473,15 +549,23 @@ where
     let mut nav: Navigator<F, N> = Navigator::new(&alignment.ins_init, filter, config, (0.0, 0.0))
         .map_err(|e| SimError::Navigation(e.to_string()))?;
     let trajectory = stream.trajectory().clone();
-    let dem = Dem::new(scenario, &alignment.truth.position);
+    let dem = Dem::new(scenario, &alignment.truth.position, seed);
     let start = alignment.truth.position;
     let mut out = Run::default();
+    let mut gyro_draw: Option<[f64; 3]> = None;
     let mut last_predicts = 0;
     let mut gnss_now = false;
     let nav_err = |e: nav_runtime::navigator::NavError| SimError::Navigation(e.to_string());
     for event in &mut stream {
         match event? {
             SensorEvent::Imu(s) => {
+                if gyro_draw.is_none() {
+                    let g = &profile.imu.gyro;
+                    let sigma = libm::hypot(g.turn_on_bias_sigma, g.bias_instability_sigma);
+                    let b = s.gyro.bias();
+                    gyro_draw =
+                        Some([b.x, b.y, b.z].map(|v| if sigma > 0.0 { v / sigma } else { 0.0 }));
+                }
                 nav.imu(&s.increment).map_err(nav_err)?;
                 if nav.predicts() != last_predicts {
                     last_predicts = nav.predicts();
@@ -559,20 +643,28 @@ where
                             v: o.pixel.v,
                         })
                         .map_err(|e| SimError::Navigation(format!("camera: {e}")))?;
-                    // The terrain model at the ray's ground point (one refinement of the
-                    // plane through the point below the drone).
-                    let terrain_height_m =
-                        ray_terrain_intersection(&snap, &mount, [p.x, p.y], nadir_height)
-                            .ok()
-                            .and_then(|g| ecef_to_geodetic(origin + Vec3::from_array(g)).ok())
-                            .map_or(nadir_height, |g| {
-                                dem.height(g.latitude_rad, g.longitude_rad)
-                            });
+                    // The terrain model at the ray's ground point, where the INS puts it:
+                    // the ray meets the plane at the last height, the model is read there.
+                    let mut terrain_height_m = nadir_height;
+                    let mut terrain_slope = dem.slope(snap.lat, snap.lon);
+                    for _ in 0..TERRAIN_REFINEMENTS {
+                        let Some(g) =
+                            ray_terrain_intersection(&snap, &mount, [p.x, p.y], terrain_height_m)
+                                .ok()
+                                .and_then(|g| ecef_to_geodetic(origin + Vec3::from_array(g)).ok())
+                        else {
+                            break;
+                        };
+                        let (lat, lon) = (g.latitude_rad, g.longitude_rad);
+                        (terrain_height_m, terrain_slope) =
+                            (dem.height(lat, lon), dem.slope(lat, lon));
+                    }
                     obs.push(ImageObservation {
                         // Track ids are unique per run; the manager keys on 32 bits.
                         track_id: (o.track_id & 0xffff_ffff) as u32,
                         z: [p.x, p.y],
                         terrain_height_m,
+                        terrain_slope,
                     });
                 }
                 // The a-priori map: the static landmarks it holds, keyed like the observations.
@@ -608,6 +700,7 @@ where
             }
         }
     }
+    out.gyro_bias_draw_sigmas = gyro_draw.unwrap_or_default();
     Ok(out)
 }
 
@@ -671,6 +764,40 @@ mod tests {
             false_bans < 0.05,
             "{:.1} % of static tracks banned",
             100.0 * false_bans
+        );
+    }
+
+    /// The terrain-model error field has the declared sigma and correlation, and its gradient
+    /// is the derivative of its height (central differences).
+    #[test]
+    fn terrain_model_error_field_has_its_sigma_correlation_and_gradient() {
+        let e = crate::scenario::TerrainModelError {
+            sigma_m: 2.0,
+            correlation_m: 50.0,
+        };
+        // Statistics over many independent fields at two points 50 m apart.
+        let (mut s2, mut c, n) = (0.0, 0.0, 2000);
+        for seed in 0..n {
+            let f = ErrorField::new(&e, seed);
+            let (a, b) = (f.at(100.0, 200.0).0, f.at(130.0, 240.0).0);
+            s2 += a * a;
+            c += a * b;
+        }
+        let sigma = (s2 / n as f64).sqrt();
+        let correlation = c / s2;
+        assert!((sigma - 2.0).abs() < 0.1, "sigma {sigma}");
+        assert!(
+            (correlation - (-0.5f64).exp()).abs() < 0.06,
+            "correlation {correlation}"
+        );
+        let f = ErrorField::new(&e, 7);
+        let (x, y, d) = (37.0, -12.0, 1e-3);
+        let (_, g) = f.at(x, y);
+        let de = (f.at(x + d, y).0 - f.at(x - d, y).0) / (2.0 * d);
+        let dn = (f.at(x, y + d).0 - f.at(x, y - d).0) / (2.0 * d);
+        assert!(
+            (g[0] - de).abs() < 1e-8 && (g[1] - dn).abs() < 1e-8,
+            "{g:?} {de} {dn}"
         );
     }
 

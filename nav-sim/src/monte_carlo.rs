@@ -205,6 +205,29 @@ impl Batch {
             "runs ending inside 3 sigma",
             format!("{inside} / {}", self.runs.len())
         );
+        // The runs ending outside, with what the simulation drew for them: a consistent filter
+        // leaves at most about 0.3 % of runs outside 3 sigma (0.27 % if its error were all along
+        // one axis), most often after a large gyro draw.
+        let outside: Vec<String> = self
+            .seeds
+            .iter()
+            .zip(&self.runs)
+            .filter_map(|(seed, r)| {
+                let s = r.samples.last()?;
+                let ratio = libm::hypot(s.error_en_m.0, s.error_en_m.1) / s.sigma_h_m;
+                (ratio >= 3.0 || ratio.is_nan()).then(|| {
+                    format!(
+                        "{seed} ({ratio:.2} sigma; z gyro bias {:+.1} sigma)",
+                        r.gyro_bias_draw_sigmas[2]
+                    )
+                })
+            })
+            .take(5)
+            .collect();
+        for (k, line) in outside.iter().enumerate() {
+            let label = if k == 0 { "  outside: seed" } else { "" };
+            let _ = writeln!(t, "{label:<30} {line:>22}");
+        }
         for km in [10.0, 100.0] {
             let d = km * 1000.0;
             if let Some(k) = self.epochs.iter().position(|e| e.distance_m >= d) {

@@ -22,6 +22,8 @@ pub enum Purpose {
     Alignment = 5,
     /// Satellite clock and orbit shape parameters of the constellation.
     Constellation = 6,
+    /// Errors of the navigator's terrain model.
+    TerrainModel = 7,
 }
 
 /// A generator for `purpose` under `seed`.

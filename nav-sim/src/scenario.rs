@@ -48,6 +48,10 @@ pub struct Scenario {
     /// Ground surface.
     #[serde(default)]
     pub terrain: Terrain,
+    /// Errors of the terrain model the navigator reads landmark heights from; `None`: the
+    /// model is the true terrain.
+    #[serde(default)]
+    pub terrain_model_error: Option<TerrainModelError>,
     /// Landmarks the camera can see; `None` for no landmarks.
     #[serde(default)]
     pub landmarks: Option<LandmarkField>,
@@ -183,6 +187,18 @@ pub enum Terrain {
     },
 }
 
+/// A smooth random error field of the navigator's terrain model (its height and so its
+/// slope): a stationary Gaussian field with a Gaussian correlation `exp(-r^2 / (2 L^2))`,
+/// drawn afresh for every run.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TerrainModelError {
+    /// Height error (1 sigma, m).
+    pub sigma_m: f64,
+    /// Correlation length `L` (m).
+    pub correlation_m: f64,
+}
+
 impl Default for Terrain {
     fn default() -> Self {
         Self::Flat { height_m: 0.0 }
@@ -199,6 +215,23 @@ impl Terrain {
                 amplitude_m,
                 ..
             } => base_height_m + amplitude_m.abs(),
+        }
+    }
+
+    /// Ground gradient (dh/dE, dh/dN, m per m) at `east_m`, `north_m` from the start.
+    pub fn slope(&self, east_m: f64, north_m: f64) -> [f64; 2] {
+        match *self {
+            Self::Flat { .. } => [0.0, 0.0],
+            Self::Undulating {
+                amplitude_m,
+                wavelength_m,
+                ..
+            } => {
+                let k = 2.0 * std::f64::consts::PI / wavelength_m;
+                let (se, ce) = (k * east_m).sin_cos();
+                let (sn, cn) = (k * north_m).sin_cos();
+                [amplitude_m * k * ce * cn, -amplitude_m * k * se * sn]
+            }
         }
     }
 
@@ -695,6 +728,20 @@ impl Scenario {
                 "terrain.wavelength_m",
                 wavelength_m,
                 "use the hill spacing in metres, e.g. 2000.0",
+            );
+        }
+        if let Some(e) = self.terrain_model_error {
+            if !(e.sigma_m >= 0.0 && e.sigma_m.is_finite()) {
+                v.push(
+                    "terrain_model_error.sigma_m",
+                    format!("must be >= 0 (got {})", e.sigma_m),
+                    "use the terrain model's height error in metres, e.g. 1.0".into(),
+                );
+            }
+            v.positive(
+                "terrain_model_error.correlation_m",
+                e.correlation_m,
+                "use the distance over which the model's errors change, e.g. 100.0",
             );
         }
         // The aircraft must stay above the ground at every leg end (heights change monotonically

@@ -200,7 +200,7 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Counts {
                     .expect("init derivation");
             let sight = op.first_sights[k as usize - 1];
             let mut ivals = vals.clone();
-            for (name, v) in [("u", sight.u), ("v", sight.v), ("h_ground", sight.h_ground)] {
+            for (name, v) in sight.inputs() {
                 ivals.0.insert(name.into(), v);
             }
             let j = to_dmatrix(&ivals.eval_matrix(&fx.d, &init.j), fx.d.n);
@@ -499,7 +499,7 @@ fn entries_outside_the_pattern_of_p_stay_zero() {
             let init = fx.d.inits.iter().find(|i| i.slot == k).expect("init");
             let sight = op.first_sights[k as usize - 1];
             let mut ivals = vals.clone();
-            for (name, v) in [("u", sight.u), ("v", sight.v), ("h_ground", sight.h_ground)] {
+            for (name, v) in sight.inputs() {
                 ivals.0.insert(name.into(), v);
             }
             let j = to_dmatrix(&ivals.eval_matrix(&fx.d, &init.j), n);

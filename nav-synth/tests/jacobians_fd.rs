@@ -269,7 +269,7 @@ fn check_model(name: &str, seed: u64) {
                 .collect();
             let mut vals = base.clone();
             let sight = op.first_sights[init.slot as usize - 1];
-            for (iname, v) in [("u", sight.u), ("v", sight.v), ("h_ground", sight.h_ground)] {
+            for (iname, v) in sight.inputs() {
                 vals.0.insert(iname.to_string(), v);
             }
             tally.compare(

@@ -150,6 +150,8 @@ fn scenario() -> Scenario {
                     u: sight.u,
                     v: sight.v,
                     h_ground: sight.h_ground,
+                    slope_e: sight.slope[0],
+                    slope_n: sight.slope[1],
                 },
             )
             .expect("init");

@@ -329,7 +329,7 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Summary {
                     .expect("init derivation");
             let sight = op.first_sights[k as usize - 1];
             let mut ivals = vals.clone();
-            for (name, v) in [("u", sight.u), ("v", sight.v), ("h_ground", sight.h_ground)] {
+            for (name, v) in sight.inputs() {
                 ivals.0.insert(name.into(), v);
             }
             let j = to_dmatrix(&ivals.eval_matrix(&fx.d, &init.j), fx.d.n);
@@ -345,6 +345,8 @@ fn run_random_steps(fx: &Fixture, steps: usize, seed: u64) -> Summary {
                         u: sight.u,
                         v: sight.v,
                         h_ground: sight.h_ground,
+                        slope_e: sight.slope[0],
+                        slope_n: sight.slope[1],
                     },
                 )
                 .unwrap_or_else(|e| panic!("step {step}: map-building init: {e}"));
@@ -598,6 +600,8 @@ fn bad_calls_change_nothing(
         u: sight.u,
         v: sight.v,
         h_ground: sight.h_ground,
+        slope_e: sight.slope[0],
+        slope_n: sight.slope[1],
     };
     let nan_z = [f64::NAN];
     let results: Vec<(&str, Result<(), FilterError>, FilterError)> = vec![

@@ -180,8 +180,9 @@ impl<F: LandmarkFilter> LandmarkFilter for Timed<F> {
         inputs: &Self::Inputs,
         z: [Self::Real; 2],
         h_ground: Self::Real,
+        slope: [Self::Real; 2],
     ) -> Result<(), FilterError> {
-        let (r, n) = self.time(|f| f.init_landmark_map_building(slot, inputs, z, h_ground));
+        let (r, n) = self.time(|f| f.init_landmark_map_building(slot, inputs, z, h_ground, slope));
         self.tallies.landmark_init.add(n);
         r
     }

@@ -67,6 +67,8 @@ static GNSS_VALUES: [Real; 4] = [2.3e7, -410.0, 2.5, -0.05];
 static LANDMARK: [Real; 3] = [180.0, -60.0, -90.0];
 /// A normalised image point, the terrain height under it (m), and a map sigma (m).
 static IMAGE: [Real; 4] = [0.01, -0.02, 0.0, 2.0];
+/// The terrain gradient under the image point (dh/dE, dh/dN).
+static SLOPE: [Real; 2] = [0.02, -0.01];
 /// The first landmark slot index to exercise (0); slots run to one past the last, so the
 /// `BadSlot` arm of every dispatcher is compiled too.
 static FIRST_SLOT: usize = 0;
@@ -92,6 +94,7 @@ fn main() -> ! {
     let [pr, prr, pr_innovation, prr_innovation] = opaque(&GNSS_VALUES);
     let p_ref = opaque(&LANDMARK);
     let [u, v, h_ground, sigma_map] = opaque(&IMAGE);
+    let [slope_e, slope_n] = opaque(&SLOPE);
     let first_slot = opaque(&FIRST_SLOT);
 
     // Inherent API, each method through an opaque function pointer: no inlining, no
@@ -128,7 +131,13 @@ fn main() -> ! {
     // Every landmark slot, and one past the last, through the slot dispatchers (which call
     // each slot's own function).
     let landmark = LandmarkInputs { p: p_ref };
-    let init = LandmarkInitInputs { u, v, h_ground };
+    let init = LandmarkInitInputs {
+        u,
+        v,
+        h_ground,
+        slope_e,
+        slope_n,
+    };
     let init_building: fn(&mut Filter, usize, &Inputs, &LandmarkInitInputs) -> _ =
         black_box(Filter::init_landmark_map_building);
     let init_based: fn(&mut Filter, usize, Real) -> _ = black_box(Filter::init_landmark_map_based);
@@ -179,7 +188,7 @@ fn exercise_traits<F>(
     );
     black_box(
         filter
-            .init_landmark_map_building(slot, inputs, z, z[0])
+            .init_landmark_map_building(slot, inputs, z, z[0], z)
             .ok(),
     );
     black_box(filter.update_landmark(slot, inputs, r_sat, z).ok());

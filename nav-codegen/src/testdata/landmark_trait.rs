@@ -13,7 +13,7 @@ use nav_runtime::filter::{ErrorStateFilter, LandmarkFilter, NavSnapshot};
 use nav_runtime::geodesy::{meridian_radius, prime_vertical_radius, rotation_enu_to_ecef};
 use nav_runtime::landmarks::{
     ray_terrain_intersection, LandmarkError, LandmarkManager, LandmarkMode, MapEntry, NoMap,
-    ReferenceSource,
+    ReferenceSource, TerrainSample,
 };
 use nav_runtime::math::{Mat3, Vec3};
 
@@ -38,6 +38,13 @@ fn pose() -> NavSnapshot<f64> {
 }
 
 const H_GROUND: f64 = 500.0;
+/// The terrain gradient under the landmark: the height the terrain model gives is off by
+/// this times the INS horizontal position error.
+const SLOPE: [f64; 2] = [0.03, -0.05];
+const TERRAIN: TerrainSample<f64> = TerrainSample {
+    height: H_GROUND,
+    slope: SLOPE,
+};
 const Z: [f64; 2] = [0.05, -0.08];
 
 /// The true pose behind nominal `s` for INS errors `x`, in the model's conventions
@@ -67,7 +74,10 @@ fn error_column(k: usize, step: f64) -> Vec3<f64> {
     let at = |sign: f64| {
         let mut x = [0.0; N_STATES];
         x[k] = sign * step;
-        reference(&true_pose(&s, &x), Z, H_GROUND)
+        // The true landmark sits on the true terrain: the model's height was read where the
+        // INS (x1, x2 off) put the ground point.
+        let true_height = H_GROUND - (SLOPE[0] * x[idx::X1] + SLOPE[1] * x[idx::X2]);
+        reference(&true_pose(&s, &x), Z, true_height)
     };
     (at(-1.0) - at(1.0)).scale(1.0 / (2.0 * step))
 }
@@ -84,7 +94,7 @@ fn map_building_through_the_manager_follows_the_runtime_reference() {
     let mut manager = LandmarkManager::<f64, 1>::new(LandmarkMode::MapBuilding, mount(), 5);
     manager.begin_frame();
     let sighting = manager
-        .observe(&mut filter, &inputs, &s, 42, Z, &NoMap, H_GROUND)
+        .observe(&mut filter, &inputs, &s, 42, Z, &NoMap, TERRAIN)
         .unwrap();
     assert!(sighting.initialised && !sighting.use_now);
     assert_eq!(
@@ -168,14 +178,14 @@ fn map_building_through_the_manager_follows_the_runtime_reference() {
         })
     };
     let from_map = combined
-        .observe(&mut filter, &inputs, &s, 7, Z, &map, H_GROUND)
+        .observe(&mut filter, &inputs, &s, 7, Z, &map, TERRAIN)
         .unwrap();
     assert!(from_map.use_now);
     assert_eq!(filter.covariance(b, b), Some(0.25));
     assert!((0..b).all(|k| filter.covariance(b, k) == Some(0.0)));
     // One slot only: a second landmark does not fit.
     assert_eq!(
-        combined.observe(&mut filter, &inputs, &s, 8, Z, &map, H_GROUND),
+        combined.observe(&mut filter, &inputs, &s, 8, Z, &map, TERRAIN),
         Err(LandmarkError::TableFull)
     );
 }
@@ -187,22 +197,20 @@ fn trait_calls_check_their_inputs_and_change_nothing_on_error() {
     let before = filter.clone();
     // Fully qualified: the inherent methods of the same names take the model's own structs.
     let e = nav_runtime::filter::FilterError::NonFinite;
+    // A non-finite image point, terrain height or slope.
+    for (z, h, slope) in [
+        ([f64::NAN, 0.0], H_GROUND, SLOPE),
+        (Z, f64::INFINITY, SLOPE),
+        (Z, H_GROUND, [0.0, f64::NAN]),
+    ] {
+        assert_eq!(
+            LandmarkFilter::init_landmark_map_building(&mut filter, 0, &inputs, z, h, slope),
+            Err(e),
+            "{z:?} {h} {slope:?}"
+        );
+    }
     assert_eq!(
-        LandmarkFilter::init_landmark_map_building(
-            &mut filter,
-            0,
-            &inputs,
-            [f64::NAN, 0.0],
-            H_GROUND
-        ),
-        Err(e)
-    );
-    assert_eq!(
-        LandmarkFilter::init_landmark_map_building(&mut filter, 0, &inputs, Z, f64::INFINITY),
-        Err(e)
-    );
-    assert_eq!(
-        LandmarkFilter::init_landmark_map_building(&mut filter, 1, &inputs, Z, H_GROUND),
+        LandmarkFilter::init_landmark_map_building(&mut filter, 1, &inputs, Z, H_GROUND, SLOPE),
         Err(nav_runtime::filter::FilterError::BadSlot)
     );
     assert_eq!(filter, before);

@@ -112,8 +112,9 @@ impl LandmarkFilter for Mock {
         _: &MockInputs,
         z: [f64; 2],
         h: f64,
+        slope: [f64; 2],
     ) -> Result<(), FilterError> {
-        self.calls.push(("init", [z[0], z[1], h, 0.0]));
+        self.calls.push(("init", [z[0], z[1], h, slope[0]]));
         Ok(())
     }
     fn init_landmark_map_based(&mut self, _: usize, _: f64) -> Result<(), FilterError> {

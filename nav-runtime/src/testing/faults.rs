@@ -33,6 +33,7 @@ use crate::integrity::{
 };
 use crate::landmarks::{
     ray_terrain_intersection, LandmarkError, LandmarkManager, LandmarkMode, MapEntry, NoMap,
+    TerrainSample,
 };
 use crate::math::{Mat3, Vec3};
 use crate::quat::Quat;
@@ -628,7 +629,8 @@ where
                 q.x / q.z + scenario.image_sigma * rng.gaussian(),
                 q.y / q.z + scenario.image_sigma * rng.gaussian(),
             ];
-            let s = match manager.observe(filter, &inputs, &snap, id as u32, z, &map, terrain) {
+            let level = TerrainSample::level(terrain);
+            let s = match manager.observe(filter, &inputs, &snap, id as u32, z, &map, level) {
                 Ok(s) => s,
                 Err(LandmarkError::TableFull) => {
                     run.sightings_without_slot += 1;
@@ -796,19 +798,43 @@ where
         .update_landmark(0, &g, [nan; 3], [0.0, 0.0])
         .map(|_| ());
     check("landmark, p_ref NaN", r == e, filter)?;
-    let r = filter.init_landmark_map_building(1, &g, [nan, 0.0], 500.0);
+    let r = filter.init_landmark_map_building(1, &g, [nan, 0.0], 500.0, [0.0; 2]);
     check("map building, z NaN", r == e, filter)?;
-    let r = filter.init_landmark_map_building(1, &g, [0.0, 0.0], nan);
+    let r = filter.init_landmark_map_building(1, &g, [0.0, 0.0], nan, [0.0; 2]);
     check("map building, h_ground NaN", r == e, filter)?;
     let r = filter.init_landmark_map_based(1, nan);
     check("map based, sigma NaN", r == e, filter)?;
     // Through the manager: refused, and no slot taken.
     let mut m = LandmarkManager::<f64, 1>::new(LandmarkMode::MapBuilding, camera_to_body, 5);
-    let r = m.observe(filter, &g, &good, 3, [nan, 0.0], &NoMap, 500.0);
+    let r = m.observe(
+        filter,
+        &g,
+        &good,
+        3,
+        [nan, 0.0],
+        &NoMap,
+        TerrainSample::level(500.0),
+    );
     check("manager, z NaN", r.is_err() && m.occupied() == 0, filter)?;
-    let r = m.observe(filter, &b, &bad, 3, [0.0, 0.0], &NoMap, 500.0);
+    let r = m.observe(
+        filter,
+        &b,
+        &bad,
+        3,
+        [0.0, 0.0],
+        &NoMap,
+        TerrainSample::level(500.0),
+    );
     check("manager, pose NaN", r.is_err() && m.occupied() == 0, filter)?;
-    let r = m.observe(filter, &g, &good, 3, [0.0, 0.0], &NoMap, nan);
+    let r = m.observe(
+        filter,
+        &g,
+        &good,
+        3,
+        [0.0, 0.0],
+        &NoMap,
+        TerrainSample::level(nan),
+    );
     check(
         "manager, terrain NaN",
         r.is_err() && m.occupied() == 0,

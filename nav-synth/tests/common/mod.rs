@@ -59,6 +59,21 @@ pub struct FirstSight {
     pub v: f64,
     /// Terrain height under the landmark, m.
     pub h_ground: f64,
+    /// Terrain gradient under the landmark (dh/dE, dh/dN).
+    pub slope: [f64; 2],
+}
+
+impl FirstSight {
+    /// The values of the map-building initialisation's inputs, by name.
+    pub fn inputs(&self) -> [(&'static str, f64); 5] {
+        [
+            ("u", self.u),
+            ("v", self.v),
+            ("h_ground", self.h_ground),
+            ("slope_e", self.slope[0]),
+            ("slope_n", self.slope[1]),
+        ]
+    }
 }
 
 /// A random but realistic operating point of the whole model.
@@ -263,6 +278,7 @@ pub fn random_operating_point(rng: &mut ChaCha8Rng, model: &Model) -> OperatingP
                         u,
                         v,
                         h_ground: cam_h + uniform(rng, 50.0, 500.0) * ray_up,
+                        slope: [uniform(rng, -0.1, 0.1), uniform(rng, -0.1, 0.1)],
                     };
                 }
             };
@@ -467,11 +483,8 @@ pub fn init_position(
         }
     }
     for i in &init.inputs {
-        let v = match i.name.as_str() {
-            "u" => sight.u,
-            "v" => sight.v,
-            "h_ground" => sight.h_ground,
-            other => return Err(format!("the fixture does not know init input `{other}`")),
+        let Some(&(_, v)) = sight.inputs().iter().find(|(name, _)| *name == i.name) else {
+            return Err(format!("the fixture does not know init input `{}`", i.name));
         };
         env.insert(i.name.clone(), Value::Scalar(v));
     }
