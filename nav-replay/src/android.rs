@@ -161,7 +161,7 @@ pub fn read_derived(path: &Path) -> Result<AndroidLog, String> {
             .sum::<Result<f64, String>>()?;
         let satellite = SatelliteState {
             prn: number.min(255) as u8,
-            time_s: time.time_of_week() - v[12] / SPEED_OF_LIGHT,
+            time_s: time.time_of_week() - v[11] / SPEED_OF_LIGHT,
             position_ecef_m: Vec3::new(v[3], v[4], v[5]),
             velocity_ecef_mps: Vec3::new(v[6], v[7], v[8]),
             clock_bias_s: v[9] / SPEED_OF_LIGHT,
@@ -472,6 +472,12 @@ mod tests {
         assert_eq!(first.id.to_string(), "G04");
         assert!((first.pseudorange_m - (21354299.384 - 0.0 - 2.594 - 3.233)).abs() < 1e-6);
         assert!((first.satellite.l1_clock_bias_m() - -51078.935).abs() < 1e-6);
+        // Transmit time: the epoch's time of week less the signal's travel time.
+        let travel = log.epochs[0].time.time_of_week() - first.satellite.time_s;
+        assert!(
+            (travel - 21354299.384 / SPEED_OF_LIGHT).abs() < 1e-9,
+            "{travel}"
+        );
         assert!(log.out_of_order_lines.is_empty());
         assert!(log.skipped.iter().all(|s| s.reason.contains("L1-band")));
         let rows = std::fs::read_to_string(data("Pixel4XL_derived.csv"))
@@ -504,6 +510,11 @@ mod tests {
         let pr = 21431744.012356177 - 0.0 - 4.037668727351694 - 2.8177994911074267;
         assert!((first.pseudorange_m - pr).abs() < 1e-6);
         assert_eq!(first.pseudorange_rate_mps, Some(444.4679862981659));
+        let travel = log.epochs[0].time.time_of_week() - first.satellite.time_s;
+        assert!(
+            (travel - 21431744.012356177 / SPEED_OF_LIGHT).abs() < 1e-9,
+            "{travel}"
+        );
         let untracked = log
             .skipped
             .iter()

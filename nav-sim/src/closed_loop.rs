@@ -397,7 +397,7 @@ fn horizontal_nees<F: ErrorStateFilter<Real = f64>>(
 /// Refinements of a camera ray's intersection with the terrain model: each moves the ground
 /// point by the slope times the previous height error, so the error shrinks by the slope times
 /// the ray's tangent per step (0.04 x 1 on the steepest Table 1 hills: 4 steps leave 3e-6 of
-/// the first 10 m).
+/// the first error).
 const TERRAIN_REFINEMENTS: usize = 4;
 
 /// Plane waves in a terrain-model error field: enough for a near-Gaussian field (the sum's

@@ -205,9 +205,9 @@ impl Batch {
             "runs ending inside 3 sigma",
             format!("{inside} / {}", self.runs.len())
         );
-        // The runs ending outside, with what the simulation drew for them: a consistent filter
-        // leaves at most about 0.3 % of runs outside 3 sigma (0.27 % if its error were all along
-        // one axis), most often after a large gyro draw.
+        // The runs ending outside, with the vertical gyro bias the simulation drew for them
+        // (it sets the heading drift of a GNSS-denied flight): a consistent filter leaves at
+        // most about 0.3 % of runs outside 3 sigma (0.27 % if its error were all along one axis).
         let outside: Vec<String> = self
             .seeds
             .iter()
@@ -417,6 +417,22 @@ mod tests {
         // Too cautious (covariance twice the truth): also refused.
         let under = batch(runs(50, 400, 0.5, 3)).consistency().unwrap().unwrap();
         assert!(!under.passes(), "{under:?}");
+    }
+
+    /// Runs ending at 1 sigma are inside; one at 3.5 sigma is counted outside and named with
+    /// its seed and gyro draw.
+    #[test]
+    fn runs_ending_outside_3_sigma_are_named() {
+        let mut r = runs(3, 2, 1.0, 5);
+        r[1].samples[1] = sample(1, 3.5, Some(12.25));
+        r[1].gyro_bias_draw_sigmas = [0.0, 0.0, -2.5];
+        let text = batch(r).summary().unwrap();
+        assert!(text.contains("2 / 3"), "{text}");
+        assert!(
+            text.contains("outside: seed")
+                && text.contains("1 (3.50 sigma; z gyro bias -2.5 sigma)"),
+            "{text}"
+        );
     }
 
     #[test]
