@@ -362,7 +362,7 @@ mod tests {
             navsynth(&["replay", "--model", &static_model, "--log", &static_model]);
         assert_eq!(code, 1);
         assert!(
-            err.contains("not a navlog, a RINEX observation file or an Android"),
+            err.contains("not a navlog, a RINEX observation file, an Android *_derived.csv or a device_gnss.csv"),
             "{err}"
         );
         // A changed copy of the model would run the old filter: refused.
