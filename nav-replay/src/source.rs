@@ -2,7 +2,9 @@
 //! (with their navigation file), an Android derived CSV (2021) or device_gnss CSV (2022); plus
 //! the truth file, if any.
 
-use crate::android::{read_derived, read_device_gnss, read_ground_truth, read_ground_truth_2022};
+use crate::android::{
+    read_derived, read_device_gnss, read_ground_truth, read_ground_truth_2022, TruthSample,
+};
 use crate::measurement::{GnssEpoch, SkippedMeasurement};
 use crate::navlog::read_gnss_log;
 use crate::rinex::{epochs::gnss_epochs, nav::read_navigation, obs::read_observations};
@@ -52,6 +54,9 @@ fn sibling_navigation(obs: &Path) -> Option<PathBuf> {
     let p = obs.with_file_name(format!("{}{nav}", &name[..name.len() - 1]));
     p.exists().then_some(p)
 }
+
+/// A reader of a truth track file.
+type TrackReader = fn(&Path) -> Result<Vec<TruthSample>, String>;
 
 /// An Android log as the solver takes it. The file's delays are applied by the importer, so
 /// the runtime's atmosphere models stay off.
@@ -192,25 +197,18 @@ pub fn load(
     };
     if let Some(t) = truth {
         let text = std::fs::read_to_string(t).map_err(|e| format!("{}: {e}", t.display()))?;
-        loaded.truth = if text.starts_with("collectionName,")
-            || text
-                .lines()
-                .next()
-                .is_some_and(|l| l.contains("millisSinceGpsEpoch"))
-        {
+        let first_line = text.lines().next().unwrap_or("");
+        let track_reader: Option<TrackReader> =
+            if text.starts_with("collectionName,") || first_line.contains("millisSinceGpsEpoch") {
+                Some(read_ground_truth)
+            } else if first_line.contains("UnixTimeMillis") {
+                Some(read_ground_truth_2022)
+            } else {
+                None
+            };
+        loaded.truth = if let Some(read) = track_reader {
             Truth::Track(
-                read_ground_truth(t)?
-                    .into_iter()
-                    .map(|s| (s.time, s.position_ecef))
-                    .collect(),
-            )
-        } else if text
-            .lines()
-            .next()
-            .is_some_and(|l| l.contains("UnixTimeMillis"))
-        {
-            Truth::Track(
-                read_ground_truth_2022(t)?
+                read(t)?
                     .into_iter()
                     .map(|s| (s.time, s.position_ecef))
                     .collect(),

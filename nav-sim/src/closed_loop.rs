@@ -479,19 +479,17 @@ impl<'a> Dem<'a> {
         (dlon * self.east_scale, (lat - self.lat0) * self.north_scale)
     }
 
-    fn height(&self, lat: f64, lon: f64) -> f64 {
+    /// The height and the gradient (dh/dE, dh/dN), the error field evaluated once; the grid's
+    /// metres are the local ones to the grid's own distortion (1e-3 over 100 km), which is far
+    /// below what the slope term needs.
+    fn sample(&self, lat: f64, lon: f64) -> (f64, [f64; 2]) {
         let (e, n) = self.grid(lat, lon);
-        let error = self.error.as_ref().map_or(0.0, |f| f.at(e, n).0);
-        self.scenario.terrain.height_m(e, n) + error
-    }
-
-    /// The gradient (dh/dE, dh/dN); the grid's metres are the local ones to the grid's own
-    /// distortion (1e-3 over 100 km), which is far below what the slope term needs.
-    fn slope(&self, lat: f64, lon: f64) -> [f64; 2] {
-        let (e, n) = self.grid(lat, lon);
-        let slope = self.scenario.terrain.slope(e, n);
-        let error = self.error.as_ref().map_or([0.0; 2], |f| f.at(e, n).1);
-        [slope[0] + error[0], slope[1] + error[1]]
+        let (h, slope) = (
+            self.scenario.terrain.height_m(e, n),
+            self.scenario.terrain.slope(e, n),
+        );
+        let (dh, dslope) = self.error.as_ref().map_or((0.0, [0.0; 2]), |f| f.at(e, n));
+        (h + dh, [slope[0] + dslope[0], slope[1] + dslope[1]])
     }
 }
 
@@ -633,7 +631,7 @@ where
             SensorEvent::Camera(frame) => {
                 let Some(cam) = camera.as_ref() else { continue };
                 let snap = nav.snapshot().map_err(nav_err)?;
-                let nadir_height = dem.height(snap.lat, snap.lon);
+                let (nadir_height, nadir_slope) = dem.sample(snap.lat, snap.lon);
                 let mut obs = Vec::with_capacity(frame.observations.len());
                 for o in frame.observations.iter().take(MAX_OBSERVATIONS) {
                     let p = cam
@@ -646,7 +644,7 @@ where
                     // The terrain model at the ray's ground point, where the INS puts it:
                     // the ray meets the plane at the last height, the model is read there.
                     let mut terrain_height_m = nadir_height;
-                    let mut terrain_slope = dem.slope(snap.lat, snap.lon);
+                    let mut terrain_slope = nadir_slope;
                     for _ in 0..TERRAIN_REFINEMENTS {
                         let Some(g) =
                             ray_terrain_intersection(&snap, &mount, [p.x, p.y], terrain_height_m)
@@ -655,9 +653,8 @@ where
                         else {
                             break;
                         };
-                        let (lat, lon) = (g.latitude_rad, g.longitude_rad);
                         (terrain_height_m, terrain_slope) =
-                            (dem.height(lat, lon), dem.slope(lat, lon));
+                            dem.sample(g.latitude_rad, g.longitude_rad);
                     }
                     obs.push(ImageObservation {
                         // Track ids are unique per run; the manager keys on 32 bits.
