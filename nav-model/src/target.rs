@@ -38,7 +38,7 @@ pub struct Target {
     pub held_downdates: usize,
 }
 
-/// Default of [`Target::held_downdates`]: two passes over P for the 32 scalars of a tactical
+/// Default of [`Target::held_downdates`]: two flushes into P for the 32 scalars of a tactical
 /// 10 Hz cycle, 16 x 45 x 4 = 2.9 KB of f32 RAM.
 pub const DEFAULT_HELD_DOWNDATES: usize = 16;
 

@@ -30,30 +30,6 @@ pub const fn packed_len(n: usize) -> usize {
     n * (n + 1) / 2
 }
 
-/// Row `l` of the symmetric matrix, `out[c] = P(l, c)`: the entries left of the diagonal are
-/// column `l` of the rows above (stride shrinking by one per row), the rest is row `l` itself
-/// (contiguous). Out-of-range entries read as zero.
-#[inline]
-fn row_of<T: Real, const N: usize>(p: &[T], l: usize, out: &mut [T; N]) {
-    let mut start = 0usize; // packed index of row c's first entry
-    for (c, o) in out.iter_mut().enumerate().take(l) {
-        *o = p.get(start + (l - c)).copied().unwrap_or(T::ZERO);
-        start += N - c;
-    }
-    let mut row = p.iter().skip(start);
-    for o in out.iter_mut().skip(l) {
-        *o = row.next().copied().unwrap_or(T::ZERO);
-    }
-}
-
-/// `acc += f * v`, elementwise.
-#[inline]
-fn axpy<T: Real, const N: usize>(acc: &mut [T; N], f: T, v: &[T; N]) {
-    for (a, &x) in acc.iter_mut().zip(v.iter()) {
-        *a += f * x;
-    }
-}
-
 /// One sparse row vector: nonzero columns and their values.
 #[derive(Clone, Copy, Debug)]
 pub struct SparseRow<'a, T> {
@@ -80,10 +56,14 @@ impl<T: Real> SparseRow<'_, T> {
     }
 }
 
-/// `out_r = P h_r^T` for each sparse row `h_r`: sums of the rows of P their nonzeros pick. Each
-/// row of P that some `h_r` uses is unpacked once (the rows' columns are ascending: one cursor
-/// per row), then added into every `out_r` that uses it. Not inlined: its callers are many and
-/// its loops dwarf a call.
+/// `out_r = P h_r^T` for each sparse row `h_r`: sums of the columns of P their nonzeros pick.
+///
+/// Column `c` of the symmetric P is, above the diagonal, the entries `(j, c)`, `j < c`, of the
+/// rows above (stride shrinking by one per row), and from the diagonal down packed row `c`
+/// itself (contiguous, copied as one run). Each column some `h_r` uses is unpacked once (the
+/// rows' columns are ascending: one cursor per row), then added, scaled, into every `out_r`
+/// that uses it, in a loop of fixed length that vectorises. Not inlined: its callers are many
+/// and its loops dwarf a call.
 #[inline(never)]
 fn rows_times_covariance<T: Real, const N: usize, const R: usize>(
     rows: &[SparseRow<'_, T>; R],
@@ -100,12 +80,27 @@ fn rows_times_covariance<T: Real, const N: usize, const R: usize>(
         .filter_map(|(row, &at)| row.cols.get(at).copied())
         .min()
     {
-        row_of(p, usize::from(c), &mut column);
+        let c = usize::from(c);
+        let (above, below) = column.split_at_mut(c.min(N));
+        // (j, c) for j < c: packed index c at j = 0, then one row further, one column closer.
+        let mut index = c;
+        for (j, v) in above.iter_mut().enumerate() {
+            *v = p.get(index).copied().unwrap_or(T::ZERO);
+            index += N - j - 1;
+        }
+        let start = packed_index(N, c.min(N), c.min(N));
+        match p.get(start..start + below.len()) {
+            Some(run) => below.copy_from_slice(run),
+            None => below.fill(T::ZERO),
+        }
         for ((o, row), at) in out.iter_mut().zip(rows).zip(cursor.iter_mut()) {
-            if row.cols.get(*at) == Some(&c) {
-                let f = row.vals.get(*at).copied().unwrap_or(T::ZERO);
-                *at += 1;
-                axpy(o, f, &column);
+            if row.cols.get(*at).map(|&k| usize::from(k)) != Some(c) {
+                continue;
+            }
+            let f = row.vals.get(*at).copied().unwrap_or(T::ZERO);
+            *at += 1;
+            for (x, &v) in o.iter_mut().zip(&column) {
+                *x += f * v;
             }
         }
     }
@@ -125,16 +120,17 @@ pub struct ScalarMeasurement<'a, T> {
 /// A scalar update changes every entry of a structurally full P by a rank-one term
 /// `a a^T / s` (`a = P h^T`). Applying each term as it comes rewrites all `N (N + 1) / 2`
 /// entries per scalar; keeping up to `K` terms here and applying them in one pass
-/// ([`Pending::flush`]) loads and stores each entry once per `K` scalars, and the pass's inner
-/// loop is a short dot product over contiguous memory. Nothing is approximated: the
+/// ([`Pending::flush`]) loads and stores each entry once per 4 held scalars (the terms go in
+/// groups of four, see `subtract_terms`), and the pass runs down contiguous rows of P and of
+/// the terms. Nothing is approximated: the
 /// covariance is always `P - sum_k a_k a_k^T / s_k`, later updates compute their gain from it
 /// ([`gated_update`]), and every reader either flushes first or asks for the corrected entry
 /// ([`Pending::entry`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Pending<T, const N: usize, const K: usize> {
-    /// `at[j][k]`: component `j` of term `k`'s vector `a_k` (interleaved, so the flush reads
-    /// one contiguous run of `K` values per entry).
-    at: [[T; K]; N],
+    /// `at[k]`: term `k`'s vector `a_k` (term-major: the flush and the gain correction run
+    /// down contiguous components, one SIMD lane per entry).
+    at: [[T; N]; K],
     /// `1 / s_k` of each term.
     inv_s: [T; K],
     /// Number of terms held (the first `len` of `K`).
@@ -152,7 +148,7 @@ impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
     pub const fn new() -> Self {
         const { assert!(K >= 1, "a Pending buffer holds at least one term") };
         Self {
-            at: [[T::ZERO; K]; N],
+            at: [[T::ZERO; N]; K],
             inv_s: [T::ZERO; K],
             len: 0,
         }
@@ -170,12 +166,11 @@ impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
 
     /// `sum_k a_k[i] a_k[j] / s_k`: what the held terms subtract from stored entry `(i, j)`.
     pub fn correction(&self, i: usize, j: usize) -> T {
-        let (Some(ai), Some(aj)) = (self.at.get(i), self.at.get(j)) else {
-            return T::ZERO;
-        };
         let mut d = T::ZERO;
-        for ((&x, &y), &s) in ai.iter().zip(aj).zip(&self.inv_s).take(self.len) {
-            d += x * y * s;
+        for (ak, &s) in self.at.iter().zip(&self.inv_s).take(self.len) {
+            if let (Some(&x), Some(&y)) = (ak.get(i), ak.get(j)) {
+                d += x * y * s;
+            }
         }
         d
     }
@@ -197,7 +192,8 @@ impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
     /// Applies the held terms to `p` (a copy of the stored covariance, say) and keeps them.
     #[inline(never)]
     pub fn apply(&self, p: &mut [T]) {
-        // One pass per power-of-two size, so the inner loop has a fixed length.
+        // A fixed number of terms, so the inner loops have fixed lengths; a power of two, so
+        // that few variants are compiled (each is a few KiB of flash).
         match self.len {
             0 => {}
             1 => self.flush_first::<1>(p),
@@ -212,37 +208,28 @@ impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
     /// terms `len..D` are zero-weighted. Rows where every weight is zero are skipped: nothing
     /// in them can change.
     fn flush_first<const D: usize>(&self, p: &mut [T]) {
+        let Some(terms) = self.at.first_chunk::<D>() else {
+            return;
+        };
         let mut inv_s = [T::ZERO; D];
         for (v, &s) in inv_s.iter_mut().zip(&self.inv_s).take(self.len) {
             *v = s;
         }
         let mut rest: &mut [T] = p;
-        for (i, ai) in self.at.iter().enumerate() {
+        for i in 0..N {
             let Some((row, tail)) = core::mem::take(&mut rest).split_at_mut_checked(N - i) else {
                 return;
             };
             rest = tail;
-            let Some(ai) = ai.first_chunk::<D>() else {
-                return;
-            };
+            // g_k = a_k[i] / s_k: row i of the update is sum_k g_k a_k[j], j >= i.
             let mut g = [T::ZERO; D];
-            for ((gk, &aik), &sk) in g.iter_mut().zip(ai).zip(&inv_s) {
-                *gk = aik * sk;
+            for ((gk, ak), &sk) in g.iter_mut().zip(terms).zip(&inv_s) {
+                *gk = ak[i] * sk;
             }
             if g.iter().all(|&v| v == T::ZERO) {
                 continue;
             }
-            let Some(cols) = self.at.get(i..) else { return };
-            for (pij, aj) in row.iter_mut().zip(cols) {
-                let Some(aj) = aj.first_chunk::<D>() else {
-                    return;
-                };
-                let mut d = T::ZERO;
-                for (&gk, &ajk) in g.iter().zip(aj) {
-                    d += gk * ajk;
-                }
-                *pij -= d;
-            }
+            subtract_terms(row, i, terms, &g);
         }
     }
 
@@ -250,33 +237,40 @@ impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
     /// into `P h_r^T` of the covariance with the held terms.
     #[inline(never)]
     fn correct<const D: usize>(&self, rows: &[ScalarMeasurement<'_, T>; D], a: &mut [[T; N]; D]) {
-        if self.len == 0 {
+        // As in `apply`: a fixed number of terms, so the loops unroll and vectorise.
+        match self.len {
+            0 => {}
+            1 => self.correct_first::<1, D>(rows, a),
+            2 if K >= 2 => self.correct_first::<2, D>(rows, a),
+            3 | 4 if K >= 4 => self.correct_first::<4, D>(rows, a),
+            5..=8 if K >= 8 => self.correct_first::<8, D>(rows, a),
+            _ => self.correct_first::<K, D>(rows, a),
+        }
+    }
+
+    /// [`Pending::correct`] over the first `L` terms; terms `len..L` get weight zero (their
+    /// stored values are finite: zero or an earlier term's, as [`gated_update`] checks).
+    fn correct_first<const L: usize, const D: usize>(
+        &self,
+        rows: &[ScalarMeasurement<'_, T>; D],
+        a: &mut [[T; N]; D],
+    ) {
+        let Some(terms) = self.at.first_chunk::<L>() else {
             return;
-        }
-        let mut c = [[T::ZERO; K]; D];
+        };
+        // c_rk = (h_r . a_k) / s_k.
+        let mut c = [[T::ZERO; L]; D];
         for (cr, m) in c.iter_mut().zip(rows) {
-            for (&col, &hv) in m.h.cols.iter().zip(m.h.vals) {
-                if let Some(held) = self.at.get(usize::from(col)) {
-                    for (ck, &v) in cr.iter_mut().zip(held).take(self.len) {
-                        *ck += hv * v;
-                    }
-                }
-            }
-            for (ck, &s) in cr.iter_mut().zip(&self.inv_s) {
-                *ck *= s;
+            for (k, ((ck, ak), &sk)) in cr.iter_mut().zip(terms).zip(&self.inv_s).enumerate() {
+                *ck = if k < self.len {
+                    m.h.dot(ak) * sk
+                } else {
+                    T::ZERO
+                };
             }
         }
-        for (j, held) in self.at.iter().enumerate() {
-            let held = held.get(..self.len).unwrap_or(&[]);
-            for (ar, cr) in a.iter_mut().zip(&c) {
-                let mut d = T::ZERO;
-                for (&ck, &v) in cr.iter().zip(held) {
-                    d += ck * v;
-                }
-                if let Some(x) = ar.get_mut(j) {
-                    *x -= d;
-                }
-            }
+        for (ar, cr) in a.iter_mut().zip(&c) {
+            subtract_terms(ar, 0, terms, cr);
         }
     }
 
@@ -294,16 +288,75 @@ impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
         }
         for (k, (ak, &sk)) in a.iter().zip(inv_s).enumerate() {
             let slot = self.len + k;
-            for (row, &v) in self.at.iter_mut().zip(ak) {
-                if let Some(x) = row.get_mut(slot) {
-                    *x = v;
-                }
+            if let Some(term) = self.at.get_mut(slot) {
+                *term = *ak;
             }
             if let Some(s) = self.inv_s.get_mut(slot) {
                 *s = sk;
             }
         }
         self.len += D;
+    }
+}
+
+/// `dst[j - from] -= sum_k w_k terms_k[j]` for `j` in `from..N`, `dst` being that run (a row
+/// of the packed triangle, or a whole vector).
+///
+/// The terms go in groups of [`TERM_GROUP`], one pass over `dst` per group: the loop over `j`
+/// is the vector loop on SIMD hosts (one lane per entry), and on a scalar FPU (Cortex-M) a
+/// group's values for one entry sit within a load's immediate offset of one pointer.
+#[inline]
+fn subtract_terms<T: Real, const N: usize, const D: usize>(
+    dst: &mut [T],
+    from: usize,
+    terms: &[[T; N]; D],
+    w: &[T; D],
+) {
+    for (ts, ws) in terms
+        .chunks_exact(TERM_GROUP)
+        .zip(w.chunks_exact(TERM_GROUP))
+    {
+        if let (Ok(ts), Ok(ws)) = (
+            <&[[T; N]; TERM_GROUP]>::try_from(ts),
+            <&[T; TERM_GROUP]>::try_from(ws),
+        ) {
+            subtract_group(dst, from, ts, ws);
+        }
+    }
+    // The last terms when D is not a multiple of the group size.
+    let (ts, ws) = (
+        terms.chunks_exact(TERM_GROUP).remainder(),
+        w.chunks_exact(TERM_GROUP).remainder(),
+    );
+    if ws.is_empty() {
+        return;
+    }
+    for (d, j) in dst.iter_mut().zip(from..N) {
+        let mut s = T::ZERO;
+        for (&wk, t) in ws.iter().zip(ts) {
+            s += wk * t[j];
+        }
+        *d -= s;
+    }
+}
+
+/// Terms per pass of [`subtract_terms`].
+const TERM_GROUP: usize = 4;
+
+/// One group of [`subtract_terms`].
+#[inline(always)]
+fn subtract_group<T: Real, const N: usize>(
+    dst: &mut [T],
+    from: usize,
+    terms: &[[T; N]; TERM_GROUP],
+    w: &[T; TERM_GROUP],
+) {
+    for (d, j) in dst.iter_mut().zip(from..N) {
+        let mut s = T::ZERO;
+        for (&wk, t) in w.iter().zip(terms) {
+            s += wk * t[j];
+        }
+        *d -= s;
     }
 }
 
@@ -315,6 +368,19 @@ pub const STRONG_UPDATE: f64 = 0.25;
 #[inline]
 fn positive<T: Real>(v: T) -> bool {
     v > T::ZERO && v.is_finite()
+}
+
+/// `true` when every value is finite: `v * 0` is zero for a finite `v` and NaN otherwise, so
+/// sums without early exit tell. Four interleaved sums, so that they are SIMD lanes (a
+/// floating-point sum is never reordered by the compiler, and `iter().all(is_finite)` branches
+/// per value).
+#[inline]
+fn all_finite<T: Real, const N: usize>(values: &[T; N]) -> bool {
+    let mut sums = [T::ZERO; 4];
+    for (k, &v) in values.iter().enumerate() {
+        sums[k % 4] += v * T::ZERO;
+    }
+    sums.iter().all(|&s| s == T::ZERO)
 }
 
 /// Joint normalised innovation squared `y^T S^-1 y` by Cholesky; `None` unless `S` is
@@ -443,7 +509,7 @@ pub fn gated_update<T: Real, const N: usize, const D: usize, const K: usize>(
             *xi += ai * scaled;
         }
     }
-    if !(x_new.iter().all(|v| v.is_finite()) && a.iter().flatten().all(|v| v.is_finite())) {
+    if !(all_finite(&x_new) && a.iter().all(|ak| all_finite(ak))) {
         return Err(FilterError::Diverged);
     }
     pending.push(p, &a, &inv_s);
@@ -998,7 +1064,7 @@ mod tests {
                 cols: &[0, 4],
                 vals: &[1.0, -0.3],
             },
-            r: 0.5,
+            r: 5.0,
         }];
         let rows_2 = [
             ScalarMeasurement {
@@ -1006,14 +1072,14 @@ mod tests {
                     cols: &[1, 2],
                     vals: &[0.7, 1.0],
                 },
-                r: 0.2,
+                r: 2.0,
             },
             ScalarMeasurement {
                 h: SparseRow {
                     cols: &[3],
                     vals: &[1.0],
                 },
-                r: 0.3,
+                r: 3.0,
             },
         ];
         let t = Transition {
@@ -1027,8 +1093,8 @@ mod tests {
         let mut x = [0.0; N];
         let mut pending = Pending::<f64, N, K>::new();
         let mut most_held = 0;
-        for step in 0..9 {
-            let y = 0.1 * step as f64 - 0.4;
+        for step in 0..24 {
+            let y = 0.05 * step as f64 - 0.6;
             if step % 3 == 2 {
                 gated_update(&mut p, &mut pending, &mut x, &rows_2, [y, -y], 1e9).expect("2");
             } else {
@@ -1051,12 +1117,18 @@ mod tests {
             held_1, 1,
             "two-component updates pass through a one-term buffer"
         );
-        for (p, x, held) in [
-            run_sequence::<2>(),
-            run_sequence::<3>(),
-            run_sequence::<16>(),
-        ] {
-            assert!(held > 1);
+        // 5: a group of four terms and one left over; 12 and 16: more than 8 terms held, so
+        // every fixed-size pass of `apply` and `correct` in turn.
+        for (p, x, held, most) in [
+            (run_sequence::<2>(), 2),
+            (run_sequence::<3>(), 3),
+            (run_sequence::<5>(), 5),
+            (run_sequence::<12>(), 9),
+            (run_sequence::<16>(), 9),
+        ]
+        .map(|((p, x, held), most)| (p, x, held, most))
+        {
+            assert!(held >= most, "{held} terms held, expected at least {most}");
             close(&unpack(&p), &unpack(&p1));
             for i in 0..N {
                 assert!((x[i] - x1[i]).abs() < 1e-12, "x{i}");
