@@ -302,9 +302,10 @@ impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
 /// `dst[j - from] -= sum_k w_k terms_k[j]` for `j` in `from..N`, `dst` being that run (a row
 /// of the packed triangle, or a whole vector).
 ///
-/// The terms go in groups of [`TERM_GROUP`], one pass over `dst` per group: the loop over `j`
-/// is the vector loop on SIMD hosts (one lane per entry), and on a scalar FPU (Cortex-M) a
-/// group's values for one entry sit within a load's immediate offset of one pointer.
+/// The terms go in groups of [`TERM_GROUP`], one pass over `dst` per group (and one for the
+/// terms left when `D` is not a multiple of it): the loop over `j` is the vector loop on SIMD
+/// hosts (one lane per entry), and on a scalar FPU (Cortex-M) a group's values for one entry
+/// sit within a load's immediate offset of one pointer.
 #[inline]
 fn subtract_terms<T: Real, const N: usize, const D: usize>(
     dst: &mut [T],
@@ -312,10 +313,9 @@ fn subtract_terms<T: Real, const N: usize, const D: usize>(
     terms: &[[T; N]; D],
     w: &[T; D],
 ) {
-    for (ts, ws) in terms
-        .chunks_exact(TERM_GROUP)
-        .zip(w.chunks_exact(TERM_GROUP))
-    {
+    let groups = terms.chunks_exact(TERM_GROUP);
+    let (rest, rest_w) = (groups.remainder(), w.chunks_exact(TERM_GROUP).remainder());
+    for (ts, ws) in groups.zip(w.chunks_exact(TERM_GROUP)) {
         if let (Ok(ts), Ok(ws)) = (
             <&[[T; N]; TERM_GROUP]>::try_from(ts),
             <&[T; TERM_GROUP]>::try_from(ws),
@@ -323,33 +323,37 @@ fn subtract_terms<T: Real, const N: usize, const D: usize>(
             subtract_group(dst, from, ts, ws);
         }
     }
-    // The last terms when D is not a multiple of the group size.
-    let (ts, ws) = (
-        terms.chunks_exact(TERM_GROUP).remainder(),
-        w.chunks_exact(TERM_GROUP).remainder(),
-    );
-    if ws.is_empty() {
-        return;
+    match (rest.len(), rest_w.len()) {
+        (1, 1) => subtract_rest::<T, N, 1>(dst, from, rest, rest_w),
+        (2, 2) => subtract_rest::<T, N, 2>(dst, from, rest, rest_w),
+        (3, 3) => subtract_rest::<T, N, 3>(dst, from, rest, rest_w),
+        _ => {}
     }
-    for (d, j) in dst.iter_mut().zip(from..N) {
-        let mut s = T::ZERO;
-        for (&wk, t) in ws.iter().zip(ts) {
-            s += wk * t[j];
-        }
-        *d -= s;
+}
+
+/// [`subtract_group`] over the `G` terms left after the full groups.
+#[inline(always)]
+fn subtract_rest<T: Real, const N: usize, const G: usize>(
+    dst: &mut [T],
+    from: usize,
+    terms: &[[T; N]],
+    w: &[T],
+) {
+    if let (Ok(ts), Ok(ws)) = (<&[[T; N]; G]>::try_from(terms), <&[T; G]>::try_from(w)) {
+        subtract_group(dst, from, ts, ws);
     }
 }
 
 /// Terms per pass of [`subtract_terms`].
 const TERM_GROUP: usize = 4;
 
-/// One group of [`subtract_terms`].
+/// One pass of [`subtract_terms`] over `G` terms.
 #[inline(always)]
-fn subtract_group<T: Real, const N: usize>(
+fn subtract_group<T: Real, const N: usize, const G: usize>(
     dst: &mut [T],
     from: usize,
-    terms: &[[T; N]; TERM_GROUP],
-    w: &[T; TERM_GROUP],
+    terms: &[[T; N]; G],
+    w: &[T; G],
 ) {
     for (d, j) in dst.iter_mut().zip(from..N) {
         let mut s = T::ZERO;
