@@ -1,7 +1,8 @@
 //! Generates the filters the replay runs: models/static-gnss.ron (static receiver) and
 //! models/gnss-pv.ron (moving receiver, position-velocity) for `host-compact` (f64, the
 //! reference run) and for `cortex-m4f` (f32, the firmware's arithmetic run on the host), through
-//! `nav_codegen::Builder`, into `$OUT_DIR/<model>-<target>/filter.rs`.
+//! `nav_codegen::Builder`, into `$OUT_DIR/<model>-<target>/filter.rs`; and models/euroc-mav.ron
+//! (the EuRoC MAV's visual-inertial filter) for `host-compact`.
 
 use std::path::PathBuf;
 
@@ -27,5 +28,12 @@ fn run() -> Result<(), String> {
                 .map_err(|e| format!("models/{model}.ron for {target}: {e}"))?;
         }
     }
+    // The EuRoC MAV's visual-inertial filter, for the host only (the EuRoC replay).
+    nav_codegen::Builder::new()
+        .model(models.join("euroc-mav.ron"))
+        .target("host-compact")
+        .out_dir(out.join("euroc-mav-host-compact"))
+        .generate()
+        .map_err(|e| format!("models/euroc-mav.ron for host-compact: {e}"))?;
     Ok(())
 }

@@ -1150,6 +1150,22 @@ impl Gen<'_> {
         };
         let (p0, p1, v0, v1) = (&c[0], &c[1], &c[2], &c[3]);
         let (att, gb, gs, ab, asf) = (v(4), v(7), v(10), v(13), v(16));
+        // A model with the zero-velocity measurement (blocks/zero-velocity.ron: no inputs, the
+        // two horizontal components) overrides the trait's no-op default.
+        let zero_velocity = self
+            .model
+            .measurements
+            .iter()
+            .any(|m| {
+                m.name == "zero_velocity" && m.slot.is_none() && m.inputs.is_empty() && m.h.len() == 2
+            })
+            .then(|| {
+                quote! {
+                    fn update_zero_velocity(&mut self, inputs: &Inputs) -> Result<Option<Outcome<#real, 2>>, FilterError> {
+                        Filter::update_zero_velocity(self, inputs, [#zero; 2]).map(Some)
+                    }
+                }
+            });
         quote! {
             impl InsErrorFilter for Filter {
                 fn ins_correction(&self) -> nav_runtime::ins::Correction<#real> {
@@ -1171,6 +1187,7 @@ impl Gen<'_> {
                         self.x[i] = #zero;
                     }
                 }
+                #zero_velocity
             }
         }
     }

@@ -393,7 +393,12 @@ fn garbage_bytes() {
 
 #[test]
 fn shipped_models_load() {
-    for m in ["tactical.ron", "navigation.ron", "mems.ron"] {
+    for m in [
+        "tactical.ron",
+        "navigation.ron",
+        "mems.ron",
+        "euroc-mav.ron",
+    ] {
         let path = models_dir().join(m);
         let model =
             nav_model::load_model(&path).unwrap_or_else(|d| panic!("{m}: {}", d.render_plain()));

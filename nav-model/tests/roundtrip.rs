@@ -34,7 +34,12 @@ where
 
 #[test]
 fn shipped_files_roundtrip() {
-    for m in ["tactical.ron", "navigation.ron", "mems.ron"] {
+    for m in [
+        "tactical.ron",
+        "navigation.ron",
+        "mems.ron",
+        "euroc-mav.ron",
+    ] {
         roundtrip::<ModelFile>(&models_dir().join(m));
     }
     let mut blocks = 0;

@@ -234,9 +234,15 @@ pub fn increments(imu: &[ImuSample]) -> Vec<(f64, ImuIncrement<f64>)> {
 /// The navlog of the EuRoC log: header at the first IMU sample (INS state and sensor
 /// compensation from the truth there, the camera mount, map building, flat terrain at the
 /// Vicon floor z = 0 as a height at [`ORIGIN`]), then in time order the IMU increments, an
-/// altimeter sample (truth height + N(0, [`ALTIMETER_SIGMA_M`]), seeded by `seed`) and a truth
+/// altimeter sample (truth height + N(0, `altimeter_sigma_m`), seeded by `seed`; the
+/// documented figure is [`ALTIMETER_SIGMA_M`]) and a truth
 /// record at every truth sample, and the camera frames. Log time = file time - first IMU time.
-pub fn write_navlog(log: &EurocLog, truth: &[TruthSample], seed: u64) -> Result<Vec<u8>, String> {
+pub fn write_navlog(
+    log: &EurocLog,
+    truth: &[TruthSample],
+    seed: u64,
+    altimeter_sigma_m: f64,
+) -> Result<Vec<u8>, String> {
     use nav_runtime::gnss::PredictionConfig;
     use nav_runtime::ins::{InsInit, SensorCompensation};
     use nav_runtime::landmarks::LandmarkMode;
@@ -294,7 +300,7 @@ pub fn write_navlog(log: &EurocLog, truth: &[TruthSample], seed: u64) -> Result<
     };
     let mut w = LogWriter::new(Vec::new(), &header).map_err(|e| e.to_string())?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let noise = Normal::new(0.0, ALTIMETER_SIGMA_M).map_err(|e| e.to_string())?;
+    let noise = Normal::new(0.0, altimeter_sigma_m).map_err(|e| e.to_string())?;
     let end = log.imu.last().map_or(t0, |s| s.time_s);
     // Merge the three time-ordered streams; at equal times IMU, altimeter, camera, truth
     // (docs/replay-log.md).
@@ -458,7 +464,7 @@ mod tests {
         use nav_runtime::log::{LogReader, Record};
         let log = read_eqvio(&data("eqvio_processed_30s.csv")).unwrap();
         let truth = read_truth(&data("V1_01_easy.csv")).unwrap();
-        let bytes = write_navlog(&log, &truth, 1).unwrap();
+        let bytes = write_navlog(&log, &truth, 1, ALTIMETER_SIGMA_M).unwrap();
         let reader = LogReader::new(&bytes).unwrap();
         assert_eq!(reader.header().camera_to_body, log.camera_to_body);
         let (mut imu, mut cam, mut tracks, mut tru, mut alt) = (0, 0, 0, 0, Vec::new());

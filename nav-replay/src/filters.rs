@@ -28,3 +28,12 @@ pub mod pv_f64 {
 pub mod pv_f32 {
     include!(concat!(env!("OUT_DIR"), "/gnss-pv-cortex-m4f/filter.rs"));
 }
+/// models/euroc-mav.ron (the EuRoC MAV: ADIS16448 INS and cam0, 8 landmark slots), f64
+/// (host-compact).
+#[allow(missing_docs, clippy::all)]
+pub mod euroc_f64 {
+    include!(concat!(
+        env!("OUT_DIR"),
+        "/euroc-mav-host-compact/filter.rs"
+    ));
+}

@@ -81,6 +81,17 @@ pub trait InsErrorFilter: ErrorStateFilter {
     fn ins_correction(&self) -> crate::ins::Correction<Self::Real>;
     /// Zero the INS error states after the correction was applied to the INS.
     fn reset_ins_errors(&mut self);
+    /// Zero-velocity update while the vehicle is at rest (its true horizontal ground velocity
+    /// is zero), for models that declare the `zero_velocity` measurement
+    /// (`models/blocks/zero-velocity.ron`). Models without it keep this provided default,
+    /// `Ok(None)`: no update, nothing changed.
+    fn update_zero_velocity(
+        &mut self,
+        inputs: &Self::Inputs,
+    ) -> Result<Option<Outcome<Self::Real, 2>>, FilterError> {
+        let _ = inputs;
+        Ok(None)
+    }
 }
 
 /// Filters with GNSS receiver-clock states and pseudorange / pseudorange-rate updates.

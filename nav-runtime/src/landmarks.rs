@@ -81,8 +81,13 @@ pub enum LandmarkError {
     BannedTrack,
     /// Map-based mode and the map does not know this landmark.
     NotInMap,
-    /// The camera ray does not reach the terrain (points at or above the horizon).
+    /// The camera ray does not reach the terrain (points at or above the horizon), or meets
+    /// the level plane of a triangulated landmark at too shallow an angle to place it.
     RayMissesTerrain,
+    /// Map building by triangulation: the new track is held until its ray has turned far
+    /// enough from its first sighting's to be intersected with it (not an error of the input;
+    /// the sighting is not used).
+    Triangulating,
     /// The manager has more slots than the filter (`N > F::SLOTS`).
     TooManySlots,
     /// The filter refused the call.
@@ -98,6 +103,9 @@ impl core::fmt::Display for LandmarkError {
             Self::BannedTrack => f.write_str("the track was rejected earlier"),
             Self::NotInMap => f.write_str("the map does not know this landmark"),
             Self::RayMissesTerrain => f.write_str("the camera ray does not reach the terrain"),
+            Self::Triangulating => {
+                f.write_str("the new track is held until it has parallax enough to triangulate")
+            }
             Self::TooManySlots => f.write_str("more manager slots than filter slots"),
             Self::Filter(e) => write!(f, "filter: {e}"),
         }
@@ -181,6 +189,115 @@ pub fn ray_terrain_intersection<T: Real>(
     Ok(p.to_array())
 }
 
+/// The camera ray of normalised image point `z` from the camera at `pose`, mounted with
+/// rotation `camera_to_body` at lever arm `lever` (body axes, m, from the INS reference point),
+/// meets the level plane at height `height` (m, same datum as `pose.h`), ascending or
+/// descending: returns the point, ECEF relative to the local origin. The camera position and
+/// height are the landmark blocks' `S_t` and `cam_h` (`models/blocks/landmarks.ron`), so a
+/// reference built here is the one the model's initialisation differentiates. Rays within
+/// [`MIN_PLANE_ELEVATION`] of the plane are refused: a height error would move the point
+/// along them without bound.
+///
+/// Errors: non-finite input, a ray along the plane or one that moves away from it.
+pub fn ray_level_plane_intersection<T: Real>(
+    pose: &NavSnapshot<T>,
+    camera_to_body: &Mat3<T>,
+    lever: Vec3<T>,
+    z: [T; 2],
+    height: T,
+) -> Result<[T; 3], LandmarkError> {
+    if !(pose.is_finite()
+        && camera_to_body.is_finite()
+        && lever.is_finite()
+        && z.iter().all(|v| v.is_finite())
+        && height.is_finite())
+    {
+        return Err(LandmarkError::NonFinite);
+    }
+    let (camera, ray) = camera_ray(pose, camera_to_body, lever, z);
+    let up = rotation_enu_to_ecef(pose.lat, pose.lon).col(2);
+    let climb = up.dot(ray);
+    let camera_height = pose.h + Mat3::from_rows(pose.c_bn).mul_vec(lever).z;
+    if !(climb.abs() >= T::from_f64(MIN_PLANE_ELEVATION) * ray.norm()) {
+        return Err(LandmarkError::RayMissesTerrain);
+    }
+    let t = (height - camera_height) / climb;
+    if !(t > T::ZERO) {
+        return Err(LandmarkError::RayMissesTerrain);
+    }
+    let p = camera + ray.scale(t);
+    if !p.is_finite() {
+        return Err(LandmarkError::NonFinite);
+    }
+    Ok(p.to_array())
+}
+
+/// Sine of the smallest angle between a camera ray and the level plane of a triangulated
+/// landmark that [`ray_level_plane_intersection`] accepts (0.1: 5.7 degrees; the plane's
+/// height error then moves the point along the ray by at most 10 times as much).
+pub const MIN_PLANE_ELEVATION: f64 = 0.1;
+
+/// The camera position (ECEF relative to the local origin) and the ray of image point `z`
+/// (ECEF, `[u, v, 1]` in camera axes rotated, not normalised).
+fn camera_ray<T: Real>(
+    pose: &NavSnapshot<T>,
+    camera_to_body: &Mat3<T>,
+    lever: Vec3<T>,
+    z: [T; 2],
+) -> (Vec3<T>, Vec3<T>) {
+    let c1 = rotation_enu_to_ecef(pose.lat, pose.lon);
+    let body_to_ecef = c1.mul_mat(&Mat3::from_rows(pose.c_bn));
+    let camera = Vec3::from_array(pose.r_e) + body_to_ecef.mul_vec(lever);
+    let ray = body_to_ecef
+        .mul_mat(camera_to_body)
+        .mul_vec(Vec3::new(z[0], z[1], T::ONE));
+    (camera, ray)
+}
+
+/// Where two sightings of one landmark put it: the midpoint of the shortest segment between
+/// the rays `camera_a + s ray_a` and `camera_b + t ray_b` (any lengths), if the rays are at
+/// least `min_parallax` (rad) apart and the point lies in front of both cameras.
+pub fn triangulate<T: Real>(
+    camera_a: Vec3<T>,
+    ray_a: Vec3<T>,
+    camera_b: Vec3<T>,
+    ray_b: Vec3<T>,
+    min_parallax: T,
+) -> Option<Vec3<T>> {
+    let (na, nb) = (ray_a.norm(), ray_b.norm());
+    if !(na > T::ZERO && nb > T::ZERO) {
+        return None;
+    }
+    let (da, db) = (ray_a.scale(T::ONE / na), ray_b.scale(T::ONE / nb));
+    let cos = da.dot(db);
+    let sin2 = T::ONE - cos * cos;
+    let min_sin = min_parallax.sin();
+    if !(cos > T::ZERO && sin2 >= min_sin * min_sin) {
+        return None;
+    }
+    let w = camera_a - camera_b;
+    let (d, e) = (da.dot(w), db.dot(w));
+    let s = (cos * e - d) / sin2;
+    let t = (e - cos * d) / sin2;
+    if !(s > T::ZERO && t > T::ZERO) {
+        return None;
+    }
+    let p = (camera_a + da.scale(s) + camera_b + db.scale(t)).scale(T::from_f64(0.5));
+    p.is_finite().then_some(p)
+}
+
+/// How many new tracks the manager holds for triangulation (oldest replaced first).
+pub const CANDIDATE_CAPACITY: usize = 48;
+
+/// A new track's first sighting, held until it can be triangulated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Candidate<T> {
+    track_id: u32,
+    camera: Vec3<T>,
+    ray: Vec3<T>,
+    frame: u32,
+}
+
 /// The terrain under a sighting, as the terrain model gives it at the ground point the INS
 /// pose puts the camera ray on.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -214,8 +331,11 @@ pub struct LandmarkManager<T, const N: usize> {
     banned_count: usize,
     mode: LandmarkMode,
     camera_to_body: Mat3<T>,
+    camera_lever: Vec3<T>,
     max_unseen_frames: u32,
     frame: u32,
+    min_parallax: Option<T>,
+    candidates: [Option<Candidate<T>>; CANDIDATE_CAPACITY],
 }
 
 impl<T: Real, const N: usize> LandmarkManager<T, N> {
@@ -229,8 +349,101 @@ impl<T: Real, const N: usize> LandmarkManager<T, N> {
             banned_count: 0,
             mode,
             camera_to_body,
+            camera_lever: Vec3::zero(),
             max_unseen_frames,
             frame: 0,
+            min_parallax: None,
+            candidates: [None; CANDIDATE_CAPACITY],
+        }
+    }
+
+    /// The camera's lever arm from the INS reference point (body axes, m), as the model's
+    /// camera block declares it: map building references landmarks from the camera there.
+    pub fn with_camera_lever(mut self, lever: Vec3<T>) -> Self {
+        self.camera_lever = lever;
+        self
+    }
+
+    /// Map building by triangulation instead of the terrain: a new track is held (up to
+    /// [`CANDIDATE_CAPACITY`] at a time) until its ray has turned by `min_parallax` (rad)
+    /// from its first sighting's; the two rays are intersected, and the slot is initialised
+    /// through the model's map-building initialisation on the level plane through that point
+    /// (its height stands for `h_ground`, the model's `sigma_terrain` for the triangulation's
+    /// height error). For scenes that are not a terrain below the camera, e.g. indoors.
+    pub fn with_triangulation(mut self, min_parallax: T) -> Self {
+        self.min_parallax = Some(min_parallax);
+        self
+    }
+
+    /// Whether map building triangulates (see [`Self::with_triangulation`]).
+    pub fn triangulates(&self) -> bool {
+        self.min_parallax.is_some()
+    }
+
+    /// The height (same datum as `pose.h`) of the level plane through `slot`'s reference,
+    /// seen from `pose`: where the moving-object screen intersects a triangulated landmark's
+    /// rays.
+    pub fn reference_height(&self, slot: usize, pose: &NavSnapshot<T>) -> Option<T> {
+        let entry = self.entry(slot)?;
+        let up = rotation_enu_to_ecef(pose.lat, pose.lon).col(2);
+        let offset = Vec3::from_array(entry.reference) - Vec3::from_array(pose.r_e);
+        Some(pose.h + up.dot(offset))
+    }
+
+    /// The triangulated height of `track_id` seen at `z` from `pose`, or why not yet: the
+    /// first sighting is stored, too little parallax keeps it waiting, a failed intersection
+    /// (behind a camera, e.g. a re-associated track) restarts it from this sighting.
+    fn triangulated_height(
+        &mut self,
+        pose: &NavSnapshot<T>,
+        track_id: u32,
+        z: [T; 2],
+        min_parallax: T,
+    ) -> Result<T, LandmarkError> {
+        let (camera, ray) = camera_ray(pose, &self.camera_to_body, self.camera_lever, z);
+        let now = Candidate {
+            track_id,
+            camera,
+            ray,
+            frame: self.frame,
+        };
+        let held = self
+            .candidates
+            .iter()
+            .position(|c| c.is_some_and(|c| c.track_id == track_id));
+        let Some(k) = held else {
+            // A free entry, else the oldest.
+            let age =
+                |c: &Option<Candidate<T>>| c.map_or(u32::MAX, |c| self.frame.wrapping_sub(c.frame));
+            let k = (0..CANDIDATE_CAPACITY)
+                .max_by_key(|&k| age(&self.candidates[k]))
+                .unwrap_or(0);
+            self.candidates[k] = Some(now);
+            return Err(LandmarkError::Triangulating);
+        };
+        let Some(first) = self.candidates[k] else {
+            return Err(LandmarkError::UnknownTrack);
+        };
+        let Some(p) = triangulate(first.camera, first.ray, camera, ray, min_parallax) else {
+            let turned = {
+                let cos = first.ray.dot(ray) / (first.ray.norm() * ray.norm());
+                !(cos > T::ZERO) || cos * cos < T::ONE - min_parallax.sin() * min_parallax.sin()
+            };
+            if turned {
+                // Parallax enough but no intersection in front of both cameras: restart.
+                self.candidates[k] = Some(now);
+            }
+            return Err(LandmarkError::Triangulating);
+        };
+        let up = rotation_enu_to_ecef(pose.lat, pose.lon).col(2);
+        Ok(pose.h + up.dot(p - Vec3::from_array(pose.r_e)))
+    }
+
+    fn forget_candidate(&mut self, track_id: u32) {
+        for c in &mut self.candidates {
+            if c.is_some_and(|c| c.track_id == track_id) {
+                *c = None;
+            }
         }
     }
 
@@ -318,35 +531,51 @@ impl<T: Real, const N: usize> LandmarkManager<T, N> {
                 use_now: true,
             });
         }
-        let slot = self
-            .slots
-            .iter()
-            .position(|s| s.is_none())
-            .ok_or(LandmarkError::TableFull)?;
+        let free = self.slots.iter().position(|s| s.is_none());
         let from_map = match self.mode {
             LandmarkMode::MapBuilding => None,
             LandmarkMode::MapBased => Some(map.lookup(track_id).ok_or(LandmarkError::NotInMap)?),
             LandmarkMode::Combined => map.lookup(track_id),
         };
-        let (reference, source, use_now) = match from_map {
+        let (slot, reference, source, use_now) = match from_map {
             Some(entry) => {
+                let slot = free.ok_or(LandmarkError::TableFull)?;
                 if !(entry.position.iter().all(|v| v.is_finite()) && entry.sigma.is_finite()) {
                     return Err(LandmarkError::NonFinite);
                 }
                 filter.init_landmark_map_based(slot, entry.sigma)?;
-                (entry.position, ReferenceSource::Map, true)
+                (slot, entry.position, ReferenceSource::Map, true)
             }
             None => {
-                let p = ray_terrain_intersection(pose, &self.camera_to_body, z, terrain.height)?;
+                // Held tracks are recorded even while the table is full, so that they are
+                // ready when a slot frees.
+                let (p, height, slope) = match self.min_parallax {
+                    Some(min) => {
+                        let height = self.triangulated_height(pose, track_id, z, min)?;
+                        let p = ray_level_plane_intersection(
+                            pose,
+                            &self.camera_to_body,
+                            self.camera_lever,
+                            z,
+                            height,
+                        )?;
+                        (p, height, [T::ZERO; 2])
+                    }
+                    None => {
+                        let p = ray_terrain_intersection(
+                            pose,
+                            &self.camera_to_body,
+                            z,
+                            terrain.height,
+                        )?;
+                        (p, terrain.height, terrain.slope)
+                    }
+                };
+                let slot = free.ok_or(LandmarkError::TableFull)?;
                 // The filter derives the error of `p` from the same sighting.
-                filter.init_landmark_map_building(
-                    slot,
-                    inputs,
-                    z,
-                    terrain.height,
-                    terrain.slope,
-                )?;
-                (p, ReferenceSource::Built, false)
+                filter.init_landmark_map_building(slot, inputs, z, height, slope)?;
+                self.forget_candidate(track_id);
+                (slot, p, ReferenceSource::Built, false)
             }
         };
         self.slots[slot] = Some(SlotEntry {
@@ -508,6 +737,151 @@ mod tests {
         assert!(
             matches!(upward, Err(LandmarkError::RayMissesTerrain)),
             "{upward:?}"
+        );
+    }
+
+    /// The camera model's image of ECEF point `l` from `pose` with mount `m` at `lever`: the
+    /// oracle for the triangulation tests.
+    fn image_of(
+        pose: &NavSnapshot<f64>,
+        m: &Mat3<f64>,
+        lever: Vec3<f64>,
+        l: Vec3<f64>,
+    ) -> [f64; 2] {
+        let c = rotation_enu_to_ecef(pose.lat, pose.lon).mul_mat(&Mat3::from_rows(pose.c_bn));
+        let camera = Vec3::from_array(pose.r_e) + c.mul_vec(lever);
+        let q = c.mul_mat(m).transpose().mul_vec(l - camera);
+        [q.x / q.z, q.y / q.z]
+    }
+
+    /// Moved `east` metres east at the same height (flat Earth over the baseline).
+    fn moved(pose: &NavSnapshot<f64>, east: f64) -> NavSnapshot<f64> {
+        let step = rotation_enu_to_ecef(pose.lat, pose.lon).mul_vec(Vec3::new(east, 0.0, 0.0));
+        NavSnapshot {
+            r_e: (Vec3::from_array(pose.r_e) + step).to_array(),
+            ..*pose
+        }
+    }
+
+    /// The level-plane intersection puts the point where the camera, lever arm included,
+    /// images it; it takes rays that climb to a plane above, and refuses rays that move away
+    /// from the plane or run along it.
+    #[test]
+    fn level_plane_intersection_follows_the_camera_model_with_its_lever_arm() {
+        let p = pose();
+        let lever = Vec3::new(0.4, -0.3, 0.2);
+        let z = [0.12, -0.07];
+        let q = ray_level_plane_intersection(&p, &nadir(), lever, z, 500.0).unwrap();
+        let back = image_of(&p, &nadir(), lever, Vec3::from_array(q));
+        assert!((back[0] - z[0]).abs() < 1e-12 && (back[1] - z[1]).abs() < 1e-12);
+        let up = rotation_enu_to_ecef(p.lat, p.lon).col(2);
+        let height = p.h + up.dot(Vec3::from_array(q) - Vec3::from_array(p.r_e));
+        assert!((height - 500.0).abs() < 1e-9, "{height}");
+        // Looking up: a plane above is reached, one below is not.
+        let mut upward = p;
+        upward.c_bn = Mat3::<f64>::identity().m;
+        assert!(ray_level_plane_intersection(&upward, &nadir(), lever, [0.0; 2], 900.0).is_ok());
+        let below = ray_level_plane_intersection(&upward, &nadir(), lever, [0.0; 2], 700.0);
+        assert_eq!(below, Err(LandmarkError::RayMissesTerrain));
+        // Looking east, image x up: a ray climbing 3 degrees (under MIN_PLANE_ELEVATION) is
+        // refused, one climbing 10 degrees reaches the plane above.
+        let mut east = p;
+        east.c_bn = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        let climbing = |deg: f64| [deg.to_radians().tan(), 0.0];
+        let along = ray_level_plane_intersection(&east, &nadir(), lever, climbing(3.0), 900.0);
+        assert_eq!(along, Err(LandmarkError::RayMissesTerrain));
+        assert!(
+            ray_level_plane_intersection(&east, &nadir(), lever, climbing(10.0), 900.0).is_ok()
+        );
+        let nan = ray_level_plane_intersection(&p, &nadir(), lever, [f64::NAN, 0.0], 500.0);
+        assert_eq!(nan, Err(LandmarkError::NonFinite));
+    }
+
+    /// Two rays through a known point meet there; too little parallax or a point behind a
+    /// camera gives nothing.
+    #[test]
+    fn triangulation_finds_the_point_both_rays_see() {
+        let l = Vec3::new(3.0, -2.0, 10.0);
+        let (a, b) = (Vec3::new(0.0, 0.0, 0.0), Vec3::new(2.0, 0.5, 0.0));
+        let p = triangulate(a, (l - a).scale(3.0), b, l - b, 5f64.to_radians()).unwrap();
+        assert!((p - l).norm() < 1e-12, "{p:?}");
+        // 11.4 degrees apart: refused at 12, accepted at 11.
+        assert!(triangulate(a, l - a, b, l - b, 12f64.to_radians()).is_none());
+        assert!(triangulate(a, l - a, b, l - b, 11f64.to_radians()).is_some());
+        // Rays that diverge (the point would be behind the cameras).
+        assert!(triangulate(a, a - l, b, b - l, 5f64.to_radians()).is_none());
+        assert!(triangulate(a, Vec3::zero(), b, l - b, 5f64.to_radians()).is_none());
+    }
+
+    /// With triangulation on, a new track is held (filter untouched) until its ray has turned
+    /// by the minimum parallax; then the slot is initialised on the level plane through the
+    /// point, which the reference lands on, as the filter's own map-building initialisation
+    /// with that height would do.
+    #[test]
+    fn triangulated_map_building_waits_for_parallax_then_references_the_point() {
+        let lever = Vec3::new(0.4, -0.3, 0.2);
+        let p1 = pose();
+        let landmark = Vec3::from_array(
+            ray_level_plane_intersection(&p1, &nadir(), lever, [0.05, -0.02], 500.0).unwrap(),
+        );
+        let mut f = filter();
+        let untouched = f.clone();
+        let mut m = LandmarkManager::<f64, 3>::new(LandmarkMode::MapBuilding, nadir(), 50)
+            .with_camera_lever(lever)
+            .with_triangulation(5f64.to_radians());
+        assert!(m.triangulates());
+        let level = TerrainSample::level(0.0); // ignored when triangulating
+        let sight = |m: &mut LandmarkManager<f64, 3>, f: &mut Filter, east: f64| {
+            let p = moved(&p1, east);
+            m.begin_frame();
+            m.observe(
+                f,
+                &p,
+                &p,
+                42,
+                image_of(&p, &nadir(), lever, landmark),
+                &NoMap,
+                level,
+            )
+        };
+        // 300 m below: 10 m east is 1.9 degrees, 40 m is 7.6.
+        assert_eq!(
+            sight(&mut m, &mut f, 0.0),
+            Err(LandmarkError::Triangulating)
+        );
+        assert_eq!(
+            sight(&mut m, &mut f, 10.0),
+            Err(LandmarkError::Triangulating)
+        );
+        assert_eq!((&f, m.occupied()), (&untouched, 0));
+        let s = sight(&mut m, &mut f, 40.0).unwrap();
+        assert!(s.initialised && !s.use_now);
+        assert!((Vec3::from_array(s.reference) - landmark).norm() < 1e-6);
+        let p3 = moved(&p1, 40.0);
+        let mut direct = untouched.clone();
+        let z3 = image_of(&p3, &nadir(), lever, landmark);
+        direct
+            .init_landmark_map_building(s.slot, &p3, z3, 500.0, [0.0; 2])
+            .unwrap();
+        let (i, n) = (5 + 3 * s.slot, 5 + 3 * 3);
+        for r in i..i + 3 {
+            for c in 0..n {
+                let (got, want) = (
+                    f.covariance(r, c).unwrap(),
+                    direct.covariance(r, c).unwrap(),
+                );
+                assert!(
+                    (got - want).abs() <= 1e-6 * want.abs().max(1.0),
+                    "P[{r}][{c}] {got} {want}"
+                );
+            }
+        }
+        assert!((m.reference_height(s.slot, &p3).unwrap() - 500.0).abs() < 1e-6);
+        // The held first sighting is gone: the track now has its slot.
+        let again = sight(&mut m, &mut f, 41.0).unwrap();
+        assert_eq!(
+            (again.slot, again.initialised, again.use_now),
+            (s.slot, false, true)
         );
     }
 

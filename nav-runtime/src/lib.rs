@@ -35,5 +35,7 @@ pub mod navigator;
 pub mod packed;
 pub mod quat;
 pub mod replay;
+pub mod rest;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
+pub mod vertical;

@@ -11,7 +11,9 @@
 //! error state (which is what the generated innovation-form updates assume).
 
 use crate::filter::{FilterError, GnssFilter, InsErrorFilter, LandmarkFilter, NavSnapshot};
-use crate::geodesy::{ecef_to_enu, enu_to_ecef, geodetic_to_ecef, GeodesyError, Geodetic};
+use crate::geodesy::{
+    ecef_to_enu, enu_to_ecef, geodetic_to_ecef, normal_gravity, GeodesyError, Geodetic,
+};
 use crate::gnss::{
     predict_measurement, GnssError, PredictionConfig, ReceiverEpoch, SatelliteState,
 };
@@ -21,10 +23,12 @@ use crate::integrity::{
     PseudorangeResidual,
 };
 use crate::landmarks::{
-    ray_terrain_intersection, LandmarkError, LandmarkManager, LandmarkMap, LandmarkMode,
-    TerrainSample,
+    ray_level_plane_intersection, ray_terrain_intersection, LandmarkError, LandmarkManager,
+    LandmarkMap, LandmarkMode, TerrainSample,
 };
 use crate::math::{Mat3, Real, Vec3};
+use crate::rest::{RestDetector, RestThresholds};
+use crate::vertical::BaroInertial;
 
 /// Most satellites one epoch may carry.
 pub const MAX_SATELLITES: usize = 32;
@@ -108,6 +112,20 @@ pub struct NavigatorConfig {
     pub position_states: [usize; 2],
     /// Screen landmarks for moving objects.
     pub screen_landmarks: bool,
+    /// Camera lever arm from the INS reference point, body axes, m (the model's camera
+    /// block's `lever`): where triangulation puts the camera.
+    pub camera_lever_m: [f64; 3],
+    /// Map building by triangulation (minimum parallax, rad) instead of the terrain, see
+    /// [`LandmarkManager::with_triangulation`]; `None`: rays meet the terrain.
+    pub triangulation_min_parallax_rad: Option<f64>,
+    /// Time constant (s) of a baro-inertial vertical channel ([`crate::vertical`]): the
+    /// altimeter's height is smoothed with the INS's vertical acceleration and its vertical
+    /// speed is not used. `None`: the altimeter's height and vertical speed go into the INS
+    /// as they are.
+    pub baro_inertial_tau_s: Option<f64>,
+    /// Zero-velocity updates while the IMU says the vehicle is at rest ([`crate::rest`]), at
+    /// each filter step, for filters whose model has the measurement; `None`: never.
+    pub rest_detection: Option<RestThresholds>,
 }
 
 /// One satellite of a GNSS epoch.
@@ -190,6 +208,9 @@ pub struct Navigator<F: LandmarkFilter, const N: usize> {
     clock: (f64, f64),
     since_predict: f64,
     height: Option<(f64, f64)>,
+    vertical: Option<BaroInertial>,
+    rest: Option<RestDetector>,
+    zero_velocity_updates: u64,
     landmarks: LandmarkManager<F::Real, N>,
     screen: MotionMonitor<N, SCREEN_WINDOW>,
     predicts: u64,
@@ -242,7 +263,11 @@ where
             && config.filter_period_s.is_finite()
             && config.origin_ecef.is_finite()
             && config.pseudorange_sigma_m > 0.0
-            && N <= F::SLOTS;
+            && N <= F::SLOTS
+            && config
+                .baro_inertial_tau_s
+                .is_none_or(|t| t > 0.0 && t.is_finite())
+            && config.rest_detection.is_none_or(|t| t.is_valid());
         if !valid {
             return Err(NavError::BadConfig);
         }
@@ -256,10 +281,25 @@ where
             clock,
             since_predict: 0.0,
             height: None,
-            landmarks: LandmarkManager::new(config.landmark_mode, mount, config.max_unseen_frames),
+            vertical: None,
+            rest: config.rest_detection.and_then(RestDetector::new),
+            zero_velocity_updates: 0,
+            landmarks: {
+                let m = LandmarkManager::new(config.landmark_mode, mount, config.max_unseen_frames)
+                    .with_camera_lever(Vec3::from_array(config.camera_lever_m.map(real)));
+                match config.triangulation_min_parallax_rad {
+                    Some(p) => m.with_triangulation(real(p)),
+                    None => m,
+                }
+            },
             screen: MotionMonitor::new(),
             predicts: 0,
         })
+    }
+
+    /// Zero-velocity updates the filter accepted so far.
+    pub fn zero_velocity_updates(&self) -> u64 {
+        self.zero_velocity_updates
     }
 
     /// The filter.
@@ -380,9 +420,31 @@ where
 
     /// One IMU increment: the INS steps; when a filter period has passed, the filter predicts.
     pub fn imu(&mut self, increment: &ImuIncrement<f64>) -> Result<(), NavError> {
-        match self.height {
-            Some((h, vz)) => self.ins.step_with_vertical(increment, h, vz)?,
-            None => self.ins.step(increment)?,
+        match (self.height, self.config.baro_inertial_tau_s) {
+            (Some((h_baro, _)), Some(tau)) => {
+                let s = self.ins.solution();
+                let mut vertical = match self.vertical {
+                    Some(v) => v,
+                    None => BaroInertial::new(tau, h_baro, s.velocity_enu.z)
+                        .map_err(|_| NavError::BadConfig)?,
+                };
+                let up = s.specific_force_enu.z - normal_gravity(s.latitude, vertical.height);
+                vertical
+                    .step(up, h_baro, increment.dt)
+                    .map_err(|_| NavError::Ins(InsError::NonFinite))?;
+                self.ins
+                    .step_with_vertical(increment, vertical.height, vertical.vertical_speed)?;
+                self.vertical = Some(vertical);
+            }
+            (Some((h, vz)), None) => self.ins.step_with_vertical(increment, h, vz)?,
+            (None, _) => self.ins.step(increment)?,
+        }
+        if let Some(rest) = self.rest.as_mut() {
+            let s = self.ins.solution();
+            rest.push(
+                s.specific_force_body.to_array(),
+                s.angular_rate_body.to_array(),
+            );
         }
         self.clock.0 += self.clock.1 * increment.dt;
         self.since_predict += increment.dt;
@@ -392,6 +454,14 @@ where
             self.filter.predict(&inputs, real(self.since_predict))?;
             self.since_predict = 0.0;
             self.predicts += 1;
+            if self.rest.is_some_and(|r| r.at_rest()) {
+                if let Some(o) = self.filter.update_zero_velocity(&inputs)? {
+                    if o.accepted {
+                        self.zero_velocity_updates += 1;
+                        self.close_loop()?;
+                    }
+                }
+            }
         }
         Ok(())
     }
@@ -560,6 +630,7 @@ where
         let m = &self.config.camera_to_body;
         let mount: Mat3<F::Real> =
             Mat3::from_rows([0, 1, 2].map(|i| m.row(i).to_array().map(real)));
+        let lever = Vec3::from_array(self.config.camera_lever_m.map(real));
         for obs in observations {
             let z = obs.z.map(real);
             let Ok(s) = self.landmarks.observe(
@@ -585,8 +656,16 @@ where
             }
             // The screen judges where this sighting puts the landmark on the ground now (a
             // static landmark stays put, a moving one drifts), not the slot's fixed reference.
-            let Ok(g) = ray_terrain_intersection(&snap, &mount, z, real(obs.terrain_height_m))
-            else {
+            let ground = if self.landmarks.triangulates() {
+                // A triangulated landmark is judged on the level plane through its reference.
+                self.landmarks
+                    .reference_height(s.slot, &snap)
+                    .ok_or(LandmarkError::UnknownTrack)
+                    .and_then(|h| ray_level_plane_intersection(&snap, &mount, lever, z, h))
+            } else {
+                ray_terrain_intersection(&snap, &mount, z, real(obs.terrain_height_m))
+            };
+            let Ok(g) = ground else {
                 report.skipped += 1;
                 continue;
             };

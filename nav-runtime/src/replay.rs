@@ -28,6 +28,7 @@ use crate::navigator::{
     FrameReport, GnssObservation, GnssReport, ImageObservation, NavError, Navigator,
     NavigatorConfig, MAX_OBSERVATIONS, MAX_SATELLITES,
 };
+use crate::rest::RestThresholds;
 
 /// The navigator settings a log does not carry: they belong to the filter and the
 /// integrity design.
@@ -47,6 +48,14 @@ pub struct ReplaySettings {
     pub landmark_states: Option<(usize, usize)>,
     /// East and north position error states.
     pub position_states: [usize; 2],
+    /// Camera lever arm, body axes, m (the model's camera block).
+    pub camera_lever_m: [f64; 3],
+    /// Map building by triangulation (minimum parallax, rad); `None`: on the terrain.
+    pub triangulation_min_parallax_rad: Option<f64>,
+    /// Baro-inertial vertical channel time constant (s); `None`: the altimeter as it is.
+    pub baro_inertial_tau_s: Option<f64>,
+    /// Zero-velocity updates at rest; `None`: never.
+    pub rest_detection: Option<RestThresholds>,
 }
 
 impl ReplaySettings {
@@ -66,6 +75,10 @@ impl ReplaySettings {
             max_unseen_frames: 5,
             landmark_states,
             position_states,
+            camera_lever_m: [0.0; 3],
+            triangulation_min_parallax_rad: None,
+            baro_inertial_tau_s: None,
+            rest_detection: None,
         }
     }
 
@@ -84,6 +97,10 @@ impl ReplaySettings {
             landmark_states: self.landmark_states,
             position_states: self.position_states,
             screen_landmarks: self.screen_landmarks,
+            camera_lever_m: self.camera_lever_m,
+            triangulation_min_parallax_rad: self.triangulation_min_parallax_rad,
+            baro_inertial_tau_s: self.baro_inertial_tau_s,
+            rest_detection: self.rest_detection,
         }
     }
 }
@@ -202,6 +219,8 @@ pub struct ReplayCounts {
     pub unknown: u32,
     /// Filter predictions.
     pub predicts: u32,
+    /// Zero-velocity updates accepted (at rest, for models with the measurement).
+    pub zero_velocity_accepted: u64,
     /// Pseudorange updates accepted by the gate.
     pub gnss_accepted: u32,
     /// Pseudorange updates rejected by the gate.
@@ -338,6 +357,7 @@ where
                 c.imu += 1;
                 let predicted = self.navigator.predicts() != before;
                 c.predicts += u32::from(predicted);
+                c.zero_velocity_accepted = self.navigator.zero_velocity_updates();
                 Ok(Step::Imu { predicted })
             }
             Record::Altimeter(r) => {

@@ -543,6 +543,11 @@ where
         landmark_states: Some(landmark_states),
         position_states: [horizontal_states[0], horizontal_states[1]],
         screen_landmarks: true,
+        // The simulated camera sits at the INS and looks at the terrain.
+        camera_lever_m: [0.0; 3],
+        triangulation_min_parallax_rad: None,
+        baro_inertial_tau_s: None,
+        rest_detection: None,
     };
     let mut nav: Navigator<F, N> = Navigator::new(&alignment.ins_init, filter, config, (0.0, 0.0))
         .map_err(|e| SimError::Navigation(e.to_string()))?;
