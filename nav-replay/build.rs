@@ -2,7 +2,7 @@
 //! models/gnss-pv.ron (moving receiver, position-velocity) for `host-compact` (f64, the
 //! reference run) and for `cortex-m4f` (f32, the firmware's arithmetic run on the host), through
 //! `nav_codegen::Builder`, into `$OUT_DIR/<model>-<target>/filter.rs`; and models/euroc-mav.ron
-//! (the EuRoC MAV's visual-inertial filter) for `host-compact`.
+//! (the EuRoC MAV's visual-inertial filter) for the same two targets.
 
 use std::path::PathBuf;
 
@@ -18,7 +18,7 @@ fn run() -> Result<(), String> {
     let out = PathBuf::from(std::env::var("OUT_DIR").map_err(|e| e.to_string())?);
     let models = manifest.join("..").join("models");
     println!("cargo:rerun-if-changed=build.rs");
-    for model in ["static-gnss", "gnss-pv"] {
+    for model in ["static-gnss", "gnss-pv", "euroc-mav"] {
         for target in ["host-compact", "cortex-m4f"] {
             nav_codegen::Builder::new()
                 .model(models.join(format!("{model}.ron")))
@@ -28,12 +28,5 @@ fn run() -> Result<(), String> {
                 .map_err(|e| format!("models/{model}.ron for {target}: {e}"))?;
         }
     }
-    // The EuRoC MAV's visual-inertial filter, for the host only (the EuRoC replay).
-    nav_codegen::Builder::new()
-        .model(models.join("euroc-mav.ron"))
-        .target("host-compact")
-        .out_dir(out.join("euroc-mav-host-compact"))
-        .generate()
-        .map_err(|e| format!("models/euroc-mav.ron for host-compact: {e}"))?;
     Ok(())
 }

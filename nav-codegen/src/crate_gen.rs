@@ -1166,6 +1166,23 @@ impl Gen<'_> {
                     }
                 }
             });
+        // A model with the vertical channel (blocks/vertical-channel.ron: states x5, x6 and the
+        // one-component `altimeter` measurement without inputs) overrides its defaults too.
+        let altimeter = self.model.measurements.iter().any(|m| {
+            m.name == "altimeter" && m.slot.is_none() && m.inputs.is_empty() && m.h.len() == 1
+        });
+        let vertical = match (self.state_const("x5"), self.state_const("x6")) {
+            (Some(h), Some(vu)) if altimeter => quote! {
+                const VERTICAL_CHANNEL: bool = true;
+                fn update_altimeter(&mut self, inputs: &Inputs, height: #real) -> Result<Option<Outcome<#real, 1>>, FilterError> {
+                    Filter::update_altimeter(self, inputs, [height]).map(Some)
+                }
+                fn vertical_errors(&self) -> (#real, #real) {
+                    (self.x[#h], self.x[#vu])
+                }
+            },
+            _ => TokenStream::new(),
+        };
         quote! {
             impl InsErrorFilter for Filter {
                 fn ins_correction(&self) -> nav_runtime::ins::Correction<#real> {
@@ -1188,6 +1205,7 @@ impl Gen<'_> {
                     }
                 }
                 #zero_velocity
+                #vertical
             }
         }
     }

@@ -393,16 +393,17 @@ fn garbage_bytes() {
 
 #[test]
 fn shipped_models_load() {
-    for m in [
-        "tactical.ron",
-        "navigation.ron",
-        "mems.ron",
-        "euroc-mav.ron",
+    // The EuRoC MAV's model adds the vertical channel's two states.
+    for (m, extra) in [
+        ("tactical.ron", 0),
+        ("navigation.ron", 0),
+        ("mems.ron", 0),
+        ("euroc-mav.ron", 2),
     ] {
         let path = models_dir().join(m);
         let model =
             nav_model::load_model(&path).unwrap_or_else(|d| panic!("{m}: {}", d.render_plain()));
-        assert_eq!(model.n_states(), 19 + 2 + 3 * 8, "{m}");
+        assert_eq!(model.n_states(), 19 + 2 + 3 * 8 + extra, "{m}");
     }
 }
 

@@ -361,6 +361,140 @@ pub fn write_navlog(
     Ok(w.finish())
 }
 
+/// Minimum parallax (degrees) of the EuRoC replay's map building by triangulation. With
+/// 8 slots and 12-38 tracks per frame the table is nearly always full and new tracks wait for
+/// a free slot longer than they need for parallax: 2 to 30 degrees give the same run, 0.5
+/// degrees a worse one (0.4 % instead of 0.2 %, measured with `--example euroc`).
+pub const MIN_PARALLAX_DEG: f64 = 5.0;
+
+/// At rest on the EuRoC MAV with its motors running, over 64-sample windows of the first 4.5 s
+/// (take-off at 5.0 s): specific-force magnitude std 0.07-0.95 m/s^2, compensated rate RMS
+/// 0.01-0.12 rad/s; in flight the std is 1.3-2.7 m/s^2 (README).
+pub const REST: nav_runtime::rest::RestThresholds = nav_runtime::rest::RestThresholds {
+    specific_force_std_mps2: 1.0,
+    angular_rate_rms_radps: 0.15,
+};
+
+/// The camera lever arm (body axes, m) the model declares (`lever_x`, `lever_y`, `lever_z`).
+pub fn camera_lever(model: &nav_model::Model) -> Result<[f64; 3], String> {
+    let p = |n: &str| {
+        model
+            .parameter(n)
+            .ok_or_else(|| format!("model `{}` has no parameter `{n}`", model.name))
+    };
+    Ok([p("lever_x")?, p("lever_y")?, p("lever_z")?])
+}
+
+/// The replay settings of the EuRoC MAV's filter (models/euroc-mav.ron, [`crate::filters::euroc_f64`]):
+/// the simulator's closed loop with the camera's lever arm, map building by triangulation
+/// ([`MIN_PARALLAX_DEG`]), zero-velocity updates at rest ([`REST`]), and without the
+/// moving-object screen: it is made for terrain hundreds of metres below (a landmark's ground
+/// point must stay within `landmark_ground_sigma_m`), and in the room it banned 37 of 87
+/// triangulated tracks and the drift went from 0.2 % to 1.0 % (measured); the gate remains.
+pub fn replay_settings(
+    camera_lever_m: [f64; 3],
+) -> Result<nav_runtime::replay::ReplaySettings, String> {
+    use crate::filters::euroc_f64 as filter;
+    let index = |n: &str| {
+        filter::STATE_NAMES
+            .iter()
+            .position(|s| *s == n)
+            .ok_or_else(|| format!("the EuRoC filter has no state `{n}`"))
+    };
+    let mut settings = nav_runtime::replay::ReplaySettings::closed_loop(
+        filter::INTEGRITY,
+        [index("x1")?, index("x2")?],
+        Some((index("dR1_1")?, 3)),
+    );
+    settings.camera_lever_m = camera_lever_m;
+    settings.triangulation_min_parallax_rad = Some(MIN_PARALLAX_DEG.to_radians());
+    settings.rest_detection = Some(REST);
+    settings.screen_landmarks = false;
+    Ok(settings)
+}
+
+/// One truth sample of a EuRoC replay: the INS against the Vicon.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VioSample {
+    /// Log time, s.
+    pub time_s: f64,
+    /// INS minus truth, east, north, up, m.
+    pub error_enu_m: [f64; 3],
+    /// The filter's horizontal position sigma, m.
+    pub horizontal_sigma_m: f64,
+}
+
+/// What one EuRoC replay gave against the Vicon truth.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VioRun {
+    /// Distance travelled (3-D, along the truth), m.
+    pub travelled_m: f64,
+    /// Horizontal error at the last truth sample, m.
+    pub final_horizontal_m: f64,
+    /// Largest horizontal error, m.
+    pub worst_horizontal_m: f64,
+    /// Height error (INS minus truth) at the last truth sample, m.
+    pub final_vertical_m: f64,
+    /// Altimeter updates accepted and rejected by the gate.
+    pub altimeter_updates: (u64, u64),
+    /// The replay's counts.
+    pub counts: nav_runtime::replay::ReplayCounts,
+    /// Every truth sample.
+    pub samples: Vec<VioSample>,
+}
+
+/// Replay a navlog made by [`write_navlog`] through `filter` (the EuRoC MAV's, f64 or f32)
+/// with `settings` and the landmark `map` (`NoMap` for map building).
+pub fn run_vio<F, M>(
+    navlog: &[u8],
+    settings: &nav_runtime::replay::ReplaySettings,
+    filter: F,
+    map: M,
+) -> Result<VioRun, String>
+where
+    F: nav_runtime::filter::InsErrorFilter
+        + nav_runtime::filter::GnssFilter
+        + nav_runtime::filter::LandmarkFilter,
+    for<'b> F::Inputs: From<&'b nav_runtime::filter::NavSnapshot<F::Real>>,
+    M: nav_runtime::landmarks::LandmarkMap<F::Real>,
+{
+    use nav_runtime::replay::{Replay, Step};
+    let mut replay: Replay<_, _, 8> =
+        Replay::new(navlog, filter, settings, map).map_err(|e| e.to_string())?;
+    let (mut travelled_m, mut previous, mut samples) = (0.0, None, Vec::new());
+    while let Some(step) = replay.step() {
+        if let Step::Truth(t, (e, n)) = step.map_err(|e| e.to_string())? {
+            let p = geodetic_to_ecef(&Geodetic {
+                latitude_rad: t.latitude_rad,
+                longitude_rad: t.longitude_rad,
+                height_m: t.height_m,
+            })
+            .map_err(|e| format!("{e:?}"))?;
+            if let Some(q) = previous {
+                travelled_m += (p - q).norm();
+            }
+            previous = Some(p);
+            let nav = replay.navigator();
+            samples.push(VioSample {
+                time_s: t.time_s,
+                error_enu_m: [e, n, nav.solution().height - t.height_m],
+                horizontal_sigma_m: nav.horizontal_sigma(),
+            });
+        }
+    }
+    let counts = *replay.counts();
+    let last = samples.last().map_or([0.0; 3], |s| s.error_enu_m);
+    Ok(VioRun {
+        travelled_m,
+        final_horizontal_m: last[0].hypot(last[1]),
+        worst_horizontal_m: counts.max_truth_error_m,
+        final_vertical_m: last[2],
+        altimeter_updates: replay.navigator().altimeter_updates(),
+        counts,
+        samples,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

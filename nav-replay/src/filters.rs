@@ -1,6 +1,6 @@
 //! The filters navsynth generated for the replay (`build.rs`): the static receiver and the
-//! moving receiver, each for `host-compact` (f64) and `cortex-m4f` (f32, the firmware's
-//! arithmetic on the host).
+//! moving receiver and the EuRoC MAV, each for `host-compact` (f64) and `cortex-m4f` (f32, the
+//! firmware's arithmetic on the host).
 
 /// models/static-gnss.ron, f64 (host-compact).
 #[allow(missing_docs, clippy::all)]
@@ -36,4 +36,9 @@ pub mod euroc_f64 {
         env!("OUT_DIR"),
         "/euroc-mav-host-compact/filter.rs"
     ));
+}
+/// models/euroc-mav.ron, f32 (cortex-m4f).
+#[allow(missing_docs, clippy::all)]
+pub mod euroc_f32 {
+    include!(concat!(env!("OUT_DIR"), "/euroc-mav-cortex-m4f/filter.rs"));
 }

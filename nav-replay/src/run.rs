@@ -54,9 +54,19 @@ impl ReceiverModel {
                 Self::Moving.file()
             ));
         };
+        same_as_shipped(model, m.file())?;
+        Ok(m)
+    }
+}
+
+/// Refuse a loaded model whose states or parameter values differ from those of the shipped
+/// file `file` (repository-relative) a built-in filter was generated from: a changed copy
+/// would otherwise run the old filter silently.
+pub fn same_as_shipped(model: &nav_model::Model, file: &str) -> Result<(), String> {
+    {
         let shipped_path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
             .join("..")
-            .join(m.file());
+            .join(file);
         let shipped = nav_model::load_model(&shipped_path)
             .map_err(|d| format!("{}: {}", shipped_path.display(), d.render(false)))?;
         let names =
@@ -78,11 +88,11 @@ impl ReceiverModel {
                     p.name,
                     model.parameter(&p.name),
                     p.value,
-                    m.file()
+                    file
                 ));
             }
         }
-        Ok(m)
+        Ok(())
     }
 }
 

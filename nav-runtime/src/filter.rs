@@ -92,6 +92,27 @@ pub trait InsErrorFilter: ErrorStateFilter {
         let _ = inputs;
         Ok(None)
     }
+    /// Whether the model estimates the vertical channel (`models/blocks/vertical-channel.ron`:
+    /// height and vertical-velocity error states, altimeter updates). Then the runtime
+    /// integrates the INS's vertical freely and feeds altimeter samples to
+    /// [`Self::update_altimeter`]; otherwise (the default, `blocks/altitude-external.ron`) the
+    /// altimeter's height goes into the INS as it is.
+    const VERTICAL_CHANNEL: bool = false;
+    /// Update with one barometric altitude sample `height` (m, the INS altitude's datum);
+    /// `Ok(None)` for models without the vertical channel (the provided default).
+    fn update_altimeter(
+        &mut self,
+        inputs: &Self::Inputs,
+        height: Self::Real,
+    ) -> Result<Option<Outcome<Self::Real, 1>>, FilterError> {
+        let _ = (inputs, height);
+        Ok(None)
+    }
+    /// Estimated vertical errors (height m, vertical velocity m/s; computed - true), zero for
+    /// models without the vertical channel.
+    fn vertical_errors(&self) -> (Self::Real, Self::Real) {
+        (Self::Real::ZERO, Self::Real::ZERO)
+    }
 }
 
 /// Filters with GNSS receiver-clock states and pseudorange / pseudorange-rate updates.

@@ -38,4 +38,3 @@ pub mod replay;
 pub mod rest;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
-pub mod vertical;

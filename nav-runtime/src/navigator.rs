@@ -28,7 +28,6 @@ use crate::landmarks::{
 };
 use crate::math::{Mat3, Real, Vec3};
 use crate::rest::{RestDetector, RestThresholds};
-use crate::vertical::BaroInertial;
 
 /// Most satellites one epoch may carry.
 pub const MAX_SATELLITES: usize = 32;
@@ -118,11 +117,6 @@ pub struct NavigatorConfig {
     /// Map building by triangulation (minimum parallax, rad) instead of the terrain, see
     /// [`LandmarkManager::with_triangulation`]; `None`: rays meet the terrain.
     pub triangulation_min_parallax_rad: Option<f64>,
-    /// Time constant (s) of a baro-inertial vertical channel ([`crate::vertical`]): the
-    /// altimeter's height is smoothed with the INS's vertical acceleration and its vertical
-    /// speed is not used. `None`: the altimeter's height and vertical speed go into the INS
-    /// as they are.
-    pub baro_inertial_tau_s: Option<f64>,
     /// Zero-velocity updates while the IMU says the vehicle is at rest ([`crate::rest`]), at
     /// each filter step, for filters whose model has the measurement; `None`: never.
     pub rest_detection: Option<RestThresholds>,
@@ -208,9 +202,9 @@ pub struct Navigator<F: LandmarkFilter, const N: usize> {
     clock: (f64, f64),
     since_predict: f64,
     height: Option<(f64, f64)>,
-    vertical: Option<BaroInertial>,
     rest: Option<RestDetector>,
     zero_velocity_updates: u64,
+    altimeter_updates: (u64, u64),
     landmarks: LandmarkManager<F::Real, N>,
     screen: MotionMonitor<N, SCREEN_WINDOW>,
     predicts: u64,
@@ -264,9 +258,6 @@ where
             && config.origin_ecef.is_finite()
             && config.pseudorange_sigma_m > 0.0
             && N <= F::SLOTS
-            && config
-                .baro_inertial_tau_s
-                .is_none_or(|t| t > 0.0 && t.is_finite())
             && config.rest_detection.is_none_or(|t| t.is_valid());
         if !valid {
             return Err(NavError::BadConfig);
@@ -281,9 +272,9 @@ where
             clock,
             since_predict: 0.0,
             height: None,
-            vertical: None,
             rest: config.rest_detection.and_then(RestDetector::new),
             zero_velocity_updates: 0,
+            altimeter_updates: (0, 0),
             landmarks: {
                 let m = LandmarkManager::new(config.landmark_mode, mount, config.max_unseen_frames)
                     .with_camera_lever(Vec3::from_array(config.camera_lever_m.map(real)));
@@ -409,35 +400,54 @@ where
     }
 
     /// The external vertical source (barometric altitude, m, and vertical speed, m/s) for the
-    /// following IMU steps.
+    /// following IMU steps; for a filter with the vertical channel
+    /// ([`InsErrorFilter::VERTICAL_CHANNEL`]), an altimeter update of the filter instead (the
+    /// vertical speed is not used).
     pub fn altimeter(&mut self, height_m: f64, vertical_speed_mps: f64) -> Result<(), NavError> {
         if !(height_m.is_finite() && vertical_speed_mps.is_finite()) {
             return Err(NavError::Ins(InsError::NonFinite));
+        }
+        if F::VERTICAL_CHANNEL {
+            // A measurement of the filter's vertical channel, not the INS's altitude.
+            let snap = self.filter_snapshot()?;
+            let inputs = F::Inputs::from(&snap);
+            if let Some(o) = self.filter.update_altimeter(&inputs, real(height_m))? {
+                if o.accepted {
+                    self.altimeter_updates.0 += 1;
+                    self.close_loop()?;
+                } else {
+                    self.altimeter_updates.1 += 1;
+                }
+            }
+            return Ok(());
         }
         self.height = Some((height_m, vertical_speed_mps));
         Ok(())
     }
 
+    /// Altimeter updates of a filter with the vertical channel: (accepted, rejected by the
+    /// gate).
+    pub fn altimeter_updates(&self) -> (u64, u64) {
+        self.altimeter_updates
+    }
+
     /// One IMU increment: the INS steps; when a filter period has passed, the filter predicts.
     pub fn imu(&mut self, increment: &ImuIncrement<f64>) -> Result<(), NavError> {
-        match (self.height, self.config.baro_inertial_tau_s) {
-            (Some((h_baro, _)), Some(tau)) => {
-                let s = self.ins.solution();
-                let mut vertical = match self.vertical {
-                    Some(v) => v,
-                    None => BaroInertial::new(tau, h_baro, s.velocity_enu.z)
-                        .map_err(|_| NavError::BadConfig)?,
-                };
-                let up = s.specific_force_enu.z - normal_gravity(s.latitude, vertical.height);
-                vertical
-                    .step(up, h_baro, increment.dt)
-                    .map_err(|_| NavError::Ins(InsError::NonFinite))?;
-                self.ins
-                    .step_with_vertical(increment, vertical.height, vertical.vertical_speed)?;
-                self.vertical = Some(vertical);
+        if F::VERTICAL_CHANNEL {
+            // The filter estimates the vertical: integrate it freely (the increment resolved
+            // with the attitude at its start, trapezoidal speed).
+            let s = self.ins.solution();
+            let dv = self.ins.compensation().compensate(increment).dv;
+            let up = s.c_bn.mul_vec(dv).z / increment.dt - normal_gravity(s.latitude, s.height);
+            let vu = s.velocity_enu.z + up * increment.dt;
+            let h = s.height + 0.5 * (s.velocity_enu.z + vu) * increment.dt;
+            self.ins.step_with_vertical(increment, h, vu)?;
+        } else {
+            // The altimeter's height and vertical speed (held before the first sample).
+            match self.height {
+                Some((h, vz)) => self.ins.step_with_vertical(increment, h, vz)?,
+                None => self.ins.step(increment)?,
             }
-            (Some((h, vz)), None) => self.ins.step_with_vertical(increment, h, vz)?,
-            (None, _) => self.ins.step(increment)?,
         }
         if let Some(rest) = self.rest.as_mut() {
             let s = self.ins.solution();
@@ -482,6 +492,12 @@ where
             accel_scale: v(c.accel_scale),
         };
         self.ins.apply_correction(&correction)?;
+        if F::VERTICAL_CHANNEL {
+            let (dh, dvu) = self.filter.vertical_errors();
+            let s = self.ins.solution();
+            self.ins
+                .set_vertical(s.height - dh.to_f64(), s.velocity_enu.z - dvu.to_f64())?;
+        }
         let (dclk, dclkd) = self.filter.clock_errors();
         self.clock.0 -= dclk.to_f64();
         self.clock.1 -= dclkd.to_f64();

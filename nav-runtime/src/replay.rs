@@ -52,8 +52,6 @@ pub struct ReplaySettings {
     pub camera_lever_m: [f64; 3],
     /// Map building by triangulation (minimum parallax, rad); `None`: on the terrain.
     pub triangulation_min_parallax_rad: Option<f64>,
-    /// Baro-inertial vertical channel time constant (s); `None`: the altimeter as it is.
-    pub baro_inertial_tau_s: Option<f64>,
     /// Zero-velocity updates at rest; `None`: never.
     pub rest_detection: Option<RestThresholds>,
 }
@@ -77,7 +75,6 @@ impl ReplaySettings {
             position_states,
             camera_lever_m: [0.0; 3],
             triangulation_min_parallax_rad: None,
-            baro_inertial_tau_s: None,
             rest_detection: None,
         }
     }
@@ -99,7 +96,6 @@ impl ReplaySettings {
             screen_landmarks: self.screen_landmarks,
             camera_lever_m: self.camera_lever_m,
             triangulation_min_parallax_rad: self.triangulation_min_parallax_rad,
-            baro_inertial_tau_s: self.baro_inertial_tau_s,
             rest_detection: self.rest_detection,
         }
     }

@@ -101,7 +101,13 @@ mod tests {
     #[test]
     fn vibration_is_rest_and_manoeuvres_are_not() {
         let mut d = detector();
-        let shake = |k: usize, a: f64| [0.0, 0.0, 9.8 + a * if k % 2 == 0 { 1.0 } else { -1.0 }];
+        let shake = |k: usize, a: f64| {
+            [
+                0.0,
+                0.0,
+                9.8 + a * if k.is_multiple_of(2) { 1.0 } else { -1.0 },
+            ]
+        };
         for k in 0..REST_WINDOW - 1 {
             d.push(shake(k, 0.3), [0.02, 0.0, 0.0]);
         }

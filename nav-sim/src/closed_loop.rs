@@ -546,7 +546,6 @@ where
         // The simulated camera sits at the INS and looks at the terrain.
         camera_lever_m: [0.0; 3],
         triangulation_min_parallax_rad: None,
-        baro_inertial_tau_s: None,
         rest_detection: None,
     };
     let mut nav: Navigator<F, N> = Navigator::new(&alignment.ins_init, filter, config, (0.0, 0.0))

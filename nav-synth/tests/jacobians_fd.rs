@@ -346,6 +346,13 @@ fn mems_jacobians_equal_finite_differences() {
     check_model(SHIPPED_MODELS[2], 0x3e35_0001);
 }
 
+/// The EuRoC MAV's model adds the vertical channel (its dynamics and the altimeter), the
+/// zero-velocity update and the landmarks seen with a 3-D position error.
+#[test]
+fn euroc_mav_jacobians_equal_finite_differences() {
+    check_model("euroc-mav", 0x00e0_c0a1);
+}
+
 /// Negative controls: the comparison rejects an entry off by 1e-5 relative, a structural zero
 /// where the finite difference is clearly nonzero, and accepts an exact match.
 #[test]
