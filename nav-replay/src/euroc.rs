@@ -361,10 +361,10 @@ pub fn write_navlog(
     Ok(w.finish())
 }
 
-/// Minimum parallax (degrees) of the EuRoC replay's map building by triangulation. With
-/// 8 slots and 12-38 tracks per frame the table is nearly always full and new tracks wait for
-/// a free slot longer than they need for parallax: 2 to 30 degrees give the same run, 0.5
-/// degrees a worse one (0.4 % instead of 0.2 %, measured with `--example euroc`).
+/// Minimum parallax (degrees) of the EuRoC replay's map building by triangulation. Drift of
+/// the 30 s (seed 1, `--example euroc` with the constant changed): 0.5 degrees 0.94 %, 2
+/// degrees 0.59 %, 5 degrees 0.61 %, 10 degrees 1.14 %, 30 degrees 144 % (hardly a track turns
+/// that far before it ends).
 pub const MIN_PARALLAX_DEG: f64 = 5.0;
 
 /// At rest on the EuRoC MAV with its motors running, over 64-sample windows of the first 4.5 s
@@ -389,8 +389,8 @@ pub fn camera_lever(model: &nav_model::Model) -> Result<[f64; 3], String> {
 /// the simulator's closed loop with the camera's lever arm, map building by triangulation
 /// ([`MIN_PARALLAX_DEG`]), zero-velocity updates at rest ([`REST`]), and without the
 /// moving-object screen: it is made for terrain hundreds of metres below (a landmark's ground
-/// point must stay within `landmark_ground_sigma_m`), and in the room it banned 37 of 87
-/// triangulated tracks and the drift went from 0.2 % to 1.0 % (measured); the gate remains.
+/// point must stay within `landmark_ground_sigma_m`), and in the room it bans static tracks:
+/// with it the drift was 1.04 % instead of 0.61 % (seed 1, measured); the gate remains.
 pub fn replay_settings(
     camera_lever_m: [f64; 3],
 ) -> Result<nav_runtime::replay::ReplaySettings, String> {

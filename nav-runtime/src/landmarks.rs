@@ -286,8 +286,11 @@ pub fn triangulate<T: Real>(
     p.is_finite().then_some(p)
 }
 
-/// How many new tracks the manager holds for triangulation (oldest replaced first).
-pub const CANDIDATE_CAPACITY: usize = 48;
+/// How many new tracks the manager holds for triangulation (oldest replaced first). More than
+/// a tracker keeps at once (EuRoC: at most 38 per frame), so that a waiting track is not
+/// evicted and restarted: on EuRoC, 64 and 96 give the same run, 32 a drift of 1.1 %, 24 of
+/// 3.7 % and 16 of 34 % (measured with `--example euroc`).
+pub const CANDIDATE_CAPACITY: usize = 64;
 
 /// A new track's first sighting, held until it can be triangulated.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -562,6 +565,8 @@ impl<T: Real, const N: usize> LandmarkManager<T, N> {
                         (p, height, [T::ZERO; 2])
                     }
                     None => {
+                        // No work for a sighting that cannot get a slot.
+                        free.ok_or(LandmarkError::TableFull)?;
                         let p = ray_terrain_intersection(
                             pose,
                             &self.camera_to_body,
