@@ -254,6 +254,16 @@ fn camera_ray<T: Real>(
     (camera, ray)
 }
 
+/// Why two rays gave no point.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NoIntersection {
+    /// The rays are less than the minimum parallax apart (not yet: wait for more).
+    TooLittleParallax,
+    /// Parallax enough, but the point is not in front of both cameras, or the input is
+    /// degenerate (a zero or non-finite ray): the two sightings do not belong together.
+    Inconsistent,
+}
+
 /// Where two sightings of one landmark put it: the midpoint of the shortest segment between
 /// the rays `camera_a + s ray_a` and `camera_b + t ray_b` (any lengths), if the rays are at
 /// least `min_parallax` (rad) apart and the point lies in front of both cameras.
@@ -263,27 +273,35 @@ pub fn triangulate<T: Real>(
     camera_b: Vec3<T>,
     ray_b: Vec3<T>,
     min_parallax: T,
-) -> Option<Vec3<T>> {
+) -> Result<Vec3<T>, NoIntersection> {
     let (na, nb) = (ray_a.norm(), ray_b.norm());
     if !(na > T::ZERO && nb > T::ZERO) {
-        return None;
+        return Err(NoIntersection::Inconsistent);
     }
     let (da, db) = (ray_a.scale(T::ONE / na), ray_b.scale(T::ONE / nb));
     let cos = da.dot(db);
     let sin2 = T::ONE - cos * cos;
     let min_sin = min_parallax.sin();
-    if !(cos > T::ZERO && sin2 >= min_sin * min_sin) {
-        return None;
+    if !(cos > T::ZERO) {
+        // Rays 90 degrees or more apart (or NaN): no landmark is seen like that.
+        return Err(NoIntersection::Inconsistent);
+    }
+    if sin2 < min_sin * min_sin {
+        return Err(NoIntersection::TooLittleParallax);
     }
     let w = camera_a - camera_b;
     let (d, e) = (da.dot(w), db.dot(w));
     let s = (cos * e - d) / sin2;
     let t = (e - cos * d) / sin2;
     if !(s > T::ZERO && t > T::ZERO) {
-        return None;
+        return Err(NoIntersection::Inconsistent);
     }
     let p = (camera_a + da.scale(s) + camera_b + db.scale(t)).scale(T::from_f64(0.5));
-    p.is_finite().then_some(p)
+    if p.is_finite() {
+        Ok(p)
+    } else {
+        Err(NoIntersection::Inconsistent)
+    }
 }
 
 /// How many new tracks the manager holds for triangulation (oldest replaced first). More than
@@ -427,16 +445,14 @@ impl<T: Real, const N: usize> LandmarkManager<T, N> {
         let Some(first) = self.candidates[k] else {
             return Err(LandmarkError::UnknownTrack);
         };
-        let Some(p) = triangulate(first.camera, first.ray, camera, ray, min_parallax) else {
-            let turned = {
-                let cos = first.ray.dot(ray) / (first.ray.norm() * ray.norm());
-                !(cos > T::ZERO) || cos * cos < T::ONE - min_parallax.sin() * min_parallax.sin()
-            };
-            if turned {
-                // Parallax enough but no intersection in front of both cameras: restart.
+        let p = match triangulate(first.camera, first.ray, camera, ray, min_parallax) {
+            Ok(p) => p,
+            Err(NoIntersection::TooLittleParallax) => return Err(LandmarkError::Triangulating),
+            Err(NoIntersection::Inconsistent) => {
+                // The sightings do not belong together (e.g. a re-associated track): restart.
                 self.candidates[k] = Some(now);
+                return Err(LandmarkError::Triangulating);
             }
-            return Err(LandmarkError::Triangulating);
         };
         let up = rotation_enu_to_ecef(pose.lat, pose.lon).col(2);
         Ok(pose.h + up.dot(p - Vec3::from_array(pose.r_e)))
@@ -811,11 +827,20 @@ mod tests {
         let p = triangulate(a, (l - a).scale(3.0), b, l - b, 5f64.to_radians()).unwrap();
         assert!((p - l).norm() < 1e-12, "{p:?}");
         // 11.4 degrees apart: refused at 12, accepted at 11.
-        assert!(triangulate(a, l - a, b, l - b, 12f64.to_radians()).is_none());
-        assert!(triangulate(a, l - a, b, l - b, 11f64.to_radians()).is_some());
+        assert_eq!(
+            triangulate(a, l - a, b, l - b, 12f64.to_radians()),
+            Err(NoIntersection::TooLittleParallax)
+        );
+        assert!(triangulate(a, l - a, b, l - b, 11f64.to_radians()).is_ok());
         // Rays that diverge (the point would be behind the cameras).
-        assert!(triangulate(a, a - l, b, b - l, 5f64.to_radians()).is_none());
-        assert!(triangulate(a, Vec3::zero(), b, l - b, 5f64.to_radians()).is_none());
+        assert_eq!(
+            triangulate(a, a - l, b, b - l, 5f64.to_radians()),
+            Err(NoIntersection::Inconsistent)
+        );
+        assert_eq!(
+            triangulate(a, Vec3::zero(), b, l - b, 5f64.to_radians()),
+            Err(NoIntersection::Inconsistent)
+        );
     }
 
     /// With triangulation on, a new track is held (filter untouched) until its ray has turned

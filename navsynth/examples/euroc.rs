@@ -60,20 +60,16 @@ fn vicon_map(log: &EurocLog, truth: &[TruthSample], lever: Vec3<f64>, origin: Ve
             continue;
         }
         // Least squares: the point nearest to every ray, sum (I - d d^T)(p - c) = 0.
-        let (mut a, mut b) = ([[0.0; 3]; 3], [0.0; 3]);
+        let (mut a, mut b) = (nalgebra::Matrix3::zeros(), nalgebra::Vector3::zeros());
         for (camera, to_world, z) in &obs {
             let d = to_world.mul_vec(Vec3::new(z[0], z[1], 1.0));
-            let d = d.scale(1.0 / d.norm()).to_array();
-            let c = camera.to_array();
-            for i in 0..3 {
-                for j in 0..3 {
-                    let m = f64::from(u8::from(i == j)) - d[i] * d[j];
-                    a[i][j] += m;
-                    b[i] += m * c[j];
-                }
-            }
+            let d = nalgebra::Vector3::from(d.scale(1.0 / d.norm()).to_array());
+            let m = nalgebra::Matrix3::identity() - d * d.transpose();
+            a += m;
+            b += m * nalgebra::Vector3::from(camera.to_array());
         }
-        let Some(p) = solve3(a, b) else { continue };
+        let Some(p) = a.lu().solve(&b) else { continue };
+        let p = Vec3::new(p.x, p.y, p.z);
         let rms = (obs
             .iter()
             .map(|o| {
@@ -91,27 +87,6 @@ fn vicon_map(log: &EurocLog, truth: &[TruthSample], lever: Vec3<f64>, origin: Ve
         }
     }
     map
-}
-
-/// `a x = b` by Cramer's rule (`None` when `a` is near singular).
-fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<Vec3<f64>> {
-    let det = |m: [[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(a);
-    if d.abs() <= 1e-9 || d.is_nan() {
-        return None;
-    }
-    let column = |k: usize| {
-        let mut m = a;
-        for (row, v) in m.iter_mut().zip(b) {
-            row[k] = v;
-        }
-        det(m) / d
-    };
-    Some(Vec3::new(column(0), column(1), column(2)))
 }
 
 fn main() -> Result<(), String> {
