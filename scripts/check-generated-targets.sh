@@ -108,8 +108,11 @@ ram_of() {
     # Compact filters also hold HELD_DOWNDATES gain vectors, their inverse variances and a
     # count (a 4-byte usize on these 32-bit targets).
     held=$(sed -n 's/^pub const HELD_DOWNDATES: usize = \([0-9]*\);/\1/p' "$lib")
+    grouped=$(sed -n 's/^pub const N_GROUPED: usize = \([0-9]*\);/\1/p' "$lib")
     if [ -n "$held" ]; then
-        echo $(((n + ncov + held * n + held) * bytes + 4))
+        # + the block of grouped updates: columns, W, gain vectors, 1/s, indices, count, flag.
+        local g=${grouped:-0}
+        echo $(((n + ncov + held * n + held + g * n + 2 * g * g + g) * bytes + 4 + 2 * g + 4 + 1))
     else
         echo $(((n + ncov) * bytes))
     fi

@@ -33,6 +33,8 @@ pub struct CodeStats {
     pub functions: Vec<(String, usize, usize)>,
     /// `true` for the compact form (covariance algebra in `nav_runtime::packed`).
     pub compact: bool,
+    /// Compact form: states spanned by the block of grouped updates (0: none).
+    pub grouped_states: usize,
 }
 
 /// Generated source of the filter.
@@ -161,6 +163,41 @@ struct Gen<'a> {
     compact: Option<&'a nav_synth::compact::Compact>,
     /// Compact form: covariance downdates held before one pass applies them.
     held_downdates: usize,
+    /// Compact form: the states the measurements outside landmark slots depend on, when
+    /// they are few enough to group those updates (`nav_runtime::packed::gated_update_grouped`);
+    /// empty otherwise.
+    grouped_states: Vec<usize>,
+}
+
+/// Most states a block of grouped updates spans: its columns of P are copied (`G x n`
+/// values) and every grouped update works in `G x G` arithmetic.
+const MAX_GROUPED_STATES: usize = 8;
+
+/// The union of the Jacobian supports of the measurements outside landmark slots, when it
+/// has at most [`MAX_GROUPED_STATES`] states, at most half of the filter's and fewer than the
+/// `held` downdates (empty otherwise: a block over most of the states, or one closed after
+/// fewer components than it has states, costs more passes than it saves).
+fn grouped_states(model: &Model, compact: &nav_synth::compact::Compact, held: usize) -> Vec<usize> {
+    let mut states: Vec<usize> = compact
+        .updates
+        .iter()
+        .filter(|u| {
+            model
+                .measurements
+                .get(u.measurement)
+                .is_some_and(|m| m.slot.is_none())
+        })
+        .flat_map(|u| u.support.iter().flatten().copied())
+        .collect();
+    states.sort_unstable();
+    states.dedup();
+    if states.len() > MAX_GROUPED_STATES
+        || 2 * states.len() > model.states.len()
+        || states.len() >= held
+    {
+        states.clear();
+    }
+    states
 }
 
 /// Generates the filter source.
@@ -248,6 +285,9 @@ pub fn filter_source(
         init_structs,
         compact,
         held_downdates: target.held_downdates.max(1),
+        grouped_states: compact
+            .map(|c| grouped_states(model, c, target.held_downdates.max(1)))
+            .unwrap_or_default(),
     };
     gen.build(target, max_dt, command)
 }
@@ -833,6 +873,7 @@ impl Gen<'_> {
             cov_entries: self.layout.len(),
             functions: Vec::new(),
             compact: self.compact.is_some(),
+            grouped_states: self.grouped_states.len(),
         };
         let mut methods = Vec::new();
         let mut innovation_forms = Vec::new();
@@ -918,13 +959,31 @@ impl Gen<'_> {
             .is_some()
         {
             let k = lit(self.held_downdates);
+            let g = lit(self.grouped_states.len());
+            let grouped = self.grouped_states.iter().map(|&i| lit(i));
+            let names = self
+                .grouped_states
+                .iter()
+                .filter_map(|&i| self.model.states.get(i))
+                .map(|s| format!("`{}`", s.name))
+                .collect::<Vec<_>>()
+                .join(", ");
+            let grouped_doc = doc_text(&if self.grouped_states.is_empty() {
+                "States of the grouped measurements: none (grouping needs the measurements outside landmark slots to depend on at most 8 states, at most half of the filter's, and fewer than `HELD_DOWNDATES`).".to_owned()
+            } else {
+                format!("States the measurements outside landmark slots depend on ({names}): their updates, one after another, are held as one block of rank `N_GROUPED` (`nav_runtime::packed::gated_update_grouped`), so a run of them (a GNSS epoch, say) subtracts at most `N_GROUPED` rank-one terms from P instead of one per scalar.")
+            });
             (
                 quote! {
                     /// Scalar covariance downdates the filter holds before one pass over P
                     /// applies them (target profile's `held_downdates`).
                     pub const HELD_DOWNDATES: usize = #k;
+                    /// Number of grouped states (see [`GROUPED_STATES`]).
+                    pub const N_GROUPED: usize = #g;
+                    #[doc = #grouped_doc]
+                    pub const GROUPED_STATES: [u16; N_GROUPED] = [#(#grouped),*];
                 },
-                quote!(pending: packed::Pending<Real, N_STATES, HELD_DOWNDATES>,),
+                quote!(pending: packed::Pending<Real, N_STATES, HELD_DOWNDATES, N_GROUPED>,),
                 quote!(, pending: packed::Pending::new()),
                 quote! {
                     /// The packed covariance (see [`cov_index`]), with the held downdates

@@ -364,13 +364,18 @@ fn readme(
         100.0 * np as f64 / (n * (n + 1) / 2).max(1) as f64
     );
     if source.stats.compact {
-        // Held downdates: K gain vectors of n values, K inverse variances, one count.
+        // Held downdates: K gain vectors of n values, K inverse variances, one count. The
+        // block of grouped updates: G columns of n values, W and G gain vectors of G values,
+        // G inverse variances, G state indices (u16), a count and an open flag.
         let k = target.held_downdates.max(1);
-        let held = (k * n + k) * bytes + pointer_bytes(&target.rust_target);
+        let ptr = pointer_bytes(&target.rust_target);
+        let held = (k * n + k) * bytes + ptr;
+        let g = source.stats.grouped_states;
+        let group = (g * n + 2 * g * g + g) * bytes + 2 * g + ptr + 1;
         let _ = writeln!(
             r,
-            "- RAM of the filter state: {} bytes (x: {} + P: {} + {k} held covariance downdates: {held})",
-            (n + np) * bytes + held,
+            "- RAM of the filter state: {} bytes (x: {} + P: {} + {k} held covariance downdates: {held} + block of {g} grouped states: {group})",
+            (n + np) * bytes + held + group,
             n * bytes,
             np * bytes
         );

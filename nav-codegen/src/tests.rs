@@ -288,3 +288,35 @@ fn integrity_constant_mirrors_the_model_settings() {
         Err(CodegenError::ConstantOutOfRange { .. })
     ));
 }
+
+/// The compact form groups the updates outside landmark slots over the states they depend
+/// on: the GNSS measurements' six for tactical.ron (x1, x2, x3, x4, d_clk, d_clkd), none for
+/// a target that holds fewer downdates than that or a receiver model whose measurements span
+/// all its states.
+#[test]
+fn compact_form_groups_the_measurements_outside_slots() {
+    let g = generate(synthesis("tactical"), &target("cortex-m7"), &options()).unwrap();
+    let lib = g.file("src/lib.rs").unwrap();
+    assert!(lib.contains("pub const N_GROUPED: usize = 6;"));
+    assert!(lib.contains("pub const GROUPED_STATES: [u16; N_GROUPED] = [0, 1, 2, 3, 19, 20];"));
+    assert_eq!(
+        lib.matches("packed::gated_update_grouped(").count(),
+        4,
+        "pr and rate, z and innovation forms"
+    );
+    let readme = g.file("README.md").unwrap();
+    assert!(
+        readme.contains("block of 6 grouped states: 1409)"),
+        "{readme}"
+    );
+    // The Cortex-M0 holds 4 downdates, fewer than the 6 states: no grouping.
+    let m0 = generate(synthesis("tactical"), &target("cortex-m0"), &options()).unwrap();
+    assert!(m0
+        .file("src/lib.rs")
+        .unwrap()
+        .contains("pub const N_GROUPED: usize = 0;"));
+    let receiver = generate(synthesis("gnss-pv"), &target("cortex-m7"), &options()).unwrap();
+    let lib = receiver.file("src/lib.rs").unwrap();
+    assert!(lib.contains("pub const N_GROUPED: usize = 0;"));
+    assert!(!lib.contains("packed::gated_update_grouped("));
+}

@@ -192,6 +192,9 @@ pub struct FrameReport {
     pub banned: usize,
     /// Observations skipped (table full, banned, ray misses the terrain).
     pub skipped: usize,
+    /// Landmarks dropped (and their tracks banned) because their update's innovation
+    /// covariance was not positive definite.
+    pub unusable: usize,
 }
 
 /// The navigation loop with filter `F` and `N` landmark slots.
@@ -722,9 +725,23 @@ where
             }
             let snap = self.filter_snapshot()?;
             let inputs = F::Inputs::from(&snap);
-            let o = self
+            let o = match self
                 .filter
-                .update_landmark(slot, &inputs, entry.reference, z)?;
+                .update_landmark(slot, &inputs, entry.reference, z)
+            {
+                Ok(o) => o,
+                // The slot's covariance no longer gives a positive definite innovation
+                // covariance (in f32, a landmark seen along a degenerate geometry can get
+                // there): the filter is untouched, so drop the landmark and its track and
+                // navigate on rather than fail the frame.
+                Err(FilterError::NotPositive | FilterError::Diverged) => {
+                    self.landmarks.ban_track(&mut self.filter, track)?;
+                    self.screen.forget(slot);
+                    report.unusable += 1;
+                    continue;
+                }
+                Err(e) => return Err(e.into()),
+            };
             self.screen.record_nis(slot, o.nis.to_f64())?;
             if o.accepted {
                 report.accepted += 1;

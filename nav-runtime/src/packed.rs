@@ -15,6 +15,10 @@
 use crate::filter::{FilterError, Outcome};
 use crate::math::Real;
 
+mod group;
+
+pub use group::gated_update_grouped;
+
 /// Packed index of entry `(i, j)` (either order) of an `n x n` symmetric matrix stored as its
 /// full upper triangle, row by row.
 #[inline]
@@ -126,8 +130,11 @@ pub struct ScalarMeasurement<'a, T> {
 /// covariance is always `P - sum_k a_k a_k^T / s_k`, later updates compute their gain from it
 /// ([`gated_update`]), and every reader either flushes first or asks for the corrected entry
 /// ([`Pending::entry`]).
+///
+/// `G > 0` adds a block for updates over `G` states ([`gated_update_grouped`]): however many
+/// such scalars come in a row, they are held as one rank-`G` term.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Pending<T, const N: usize, const K: usize> {
+pub struct Pending<T, const N: usize, const K: usize, const G: usize = 0> {
     /// `at[k]`: term `k`'s vector `a_k` (term-major: the flush and the gain correction run
     /// down contiguous components, one SIMD lane per entry).
     at: [[T; N]; K],
@@ -135,15 +142,17 @@ pub struct Pending<T, const N: usize, const K: usize> {
     inv_s: [T; K],
     /// Number of terms held (the first `len` of `K`).
     len: usize,
+    /// The block of grouped updates.
+    group: group::Group<T, N, G>,
 }
 
-impl<T: Real, const N: usize, const K: usize> Default for Pending<T, N, K> {
+impl<T: Real, const N: usize, const K: usize, const G: usize> Default for Pending<T, N, K, G> {
     fn default() -> Self {
         Self::new()
     }
 }
 
-impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
+impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G> {
     /// No pending terms.
     pub const fn new() -> Self {
         const { assert!(K >= 1, "a Pending buffer holds at least one term") };
@@ -151,22 +160,28 @@ impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
             at: [[T::ZERO; N]; K],
             inv_s: [T::ZERO; K],
             len: 0,
+            group: group::Group::new(),
         }
     }
 
-    /// Number of terms held.
+    /// Number of rank-one terms held (an open block of grouped updates aside).
     pub const fn len(&self) -> usize {
         self.len
     }
 
     /// `true` when P is exact as stored.
     pub const fn is_empty(&self) -> bool {
-        self.len == 0
+        self.len == 0 && !self.group.is_open()
     }
 
-    /// `sum_k a_k[i] a_k[j] / s_k`: what the held terms subtract from stored entry `(i, j)`.
+    /// `true` while a block of grouped updates is open ([`gated_update_grouped`]).
+    pub const fn holds_group(&self) -> bool {
+        self.group.is_open()
+    }
+
+    /// What the held terms and the block subtract from stored entry `(i, j)`.
     pub fn correction(&self, i: usize, j: usize) -> T {
-        let mut d = T::ZERO;
+        let mut d = self.group.correction(i, j);
         for (ak, &s) in self.at.iter().zip(&self.inv_s).take(self.len) {
             if let (Some(&x), Some(&y)) = (ak.get(i), ak.get(j)) {
                 d += x * y * s;
@@ -185,13 +200,41 @@ impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
 
     /// Applies the held terms to `p` and forgets them.
     pub fn flush(&mut self, p: &mut [T]) {
-        self.apply(p);
+        self.close_group(p);
+        self.apply_terms(p);
         self.len = 0;
     }
 
     /// Applies the held terms to `p` (a copy of the stored covariance, say) and keeps them.
-    #[inline(never)]
     pub fn apply(&self, p: &mut [T]) {
+        self.group.apply(p);
+        self.apply_terms(p);
+    }
+
+    /// Closes the block of grouped updates: into held terms when it has at most `G`
+    /// components, else applied to `p` at once.
+    fn close_group(&mut self, p: &mut [T]) {
+        if !self.group.is_open() {
+            return;
+        }
+        match self.group.as_terms() {
+            Some(count) => {
+                // Closed before pushing: `push` closes the block first, and finds it closed.
+                self.group.forget();
+                for k in 0..count {
+                    let (ak, sk) = self.group.term(k);
+                    self.push::<1>(p, &[ak], &[sk]);
+                }
+            }
+            None => {
+                self.group.apply(p);
+                self.group.forget();
+            }
+        }
+    }
+
+    #[inline(never)]
+    fn apply_terms(&self, p: &mut [T]) {
         // A fixed number of terms, so the inner loops have fixed lengths; a power of two, so
         // that few variants are compiled (each is a few KiB of flash).
         match self.len {
@@ -234,9 +277,12 @@ impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
     }
 
     /// `a_r <- a_r - sum_k a_k (h_r . a_k) / s_k` for each row: turns `a_r = P_stored h_r^T`
-    /// into `P h_r^T` of the covariance with the held terms.
+    /// into `P h_r^T` of the covariance with the held terms (and the block).
     #[inline(never)]
     fn correct<const D: usize>(&self, rows: &[ScalarMeasurement<'_, T>; D], a: &mut [[T; N]; D]) {
+        for (ar, m) in a.iter_mut().zip(rows) {
+            self.group.correct(&m.h, ar);
+        }
         // As in `apply`: a fixed number of terms, so the loops unroll and vectorise.
         match self.len {
             0 => {}
@@ -274,8 +320,9 @@ impl<T: Real, const N: usize, const K: usize> Pending<T, N, K> {
         }
     }
 
-    /// Holds `D` more terms, flushing first when they do not fit.
+    /// Holds `D` more terms (closing the block first), flushing first when they do not fit.
     fn push<const D: usize>(&mut self, p: &mut [T], a: &[[T; N]; D], inv_s: &[T; D]) {
+        self.close_group(p);
         if self.len + D > K {
             self.flush(p);
         }
@@ -423,6 +470,142 @@ pub fn joint_nis<T: Real, const D: usize>(s: &[[T; D]; D], y: &[T; D]) -> Option
     nis.is_finite().then_some(nis)
 }
 
+/// The checks every update makes first: a finite Jacobian, noise and innovation.
+fn check_inputs<T: Real, const D: usize>(
+    rows: &[ScalarMeasurement<'_, T>; D],
+    innovation: &[T; D],
+) -> Result<(), FilterError> {
+    if rows.iter().all(|m| m.h.is_finite() && m.r.is_finite())
+        && innovation.iter().all(|y| y.is_finite())
+    {
+        Ok(())
+    } else {
+        Err(FilterError::NonFinite)
+    }
+}
+
+/// Each component's prior innovation variance (`S_kk`) and the joint NIS; `NotPositive` when
+/// `S` is not positive definite.
+fn judge<T: Real, const D: usize>(
+    s: &[[T; D]; D],
+    innovation: &[T; D],
+) -> Result<([T; D], T), FilterError> {
+    let mut variance = [T::ZERO; D];
+    for (k, (v, row)) in variance.iter_mut().zip(s).enumerate() {
+        *v = row.get(k).copied().unwrap_or(T::ZERO);
+        if !positive(*v) {
+            return Err(FilterError::NotPositive);
+        }
+    }
+    let nis = joint_nis(s, innovation).ok_or(FilterError::NotPositive)?;
+    Ok((variance, nis))
+}
+
+/// `h . (now - before)`: how much of a component's innovation the earlier components of the
+/// same update already explained.
+fn state_change_along<T: Real, const N: usize>(
+    h: &SparseRow<'_, T>,
+    now: &[T; N],
+    before: &[T; N],
+) -> T {
+    let mut d = T::ZERO;
+    for (&c, &v) in h.cols.iter().zip(h.vals) {
+        let c = usize::from(c);
+        if let (Some(&a), Some(&b)) = (now.get(c), before.get(c)) {
+            d += v * (a - b);
+        }
+    }
+    d
+}
+
+/// An update inside its gate: the prior variances and NIS, and each component's `1 / s_k`
+/// of the sequential form.
+struct Accepted<T, const D: usize> {
+    variance: [T; D],
+    nis: T,
+    inv_s: [T; D],
+}
+
+impl<T: Real, const D: usize> Accepted<T, D> {
+    /// `true` when a component shrank its innovation variance by more than
+    /// `1 / STRONG_UPDATE` (`r / s` below it).
+    fn any_strong(&self, rows: &[ScalarMeasurement<'_, T>; D]) -> bool {
+        let strong = T::from_f64(STRONG_UPDATE);
+        rows.iter()
+            .zip(&self.inv_s)
+            .any(|(m, &is)| m.r * is < strong)
+    }
+
+    /// The outcome of the accepted update.
+    fn outcome(&self, innovation: [T; D]) -> Outcome<T, D> {
+        Outcome {
+            innovation,
+            variance: self.variance,
+            nis: self.nis,
+            accepted: true,
+        }
+    }
+}
+
+/// The gate and the sequential form, shared by [`gated_update`] and
+/// [`gated_update_grouped`]: `gains[l]` is component `l`'s prior gain vector `P h_l^T` in
+/// whatever coordinates the caller keeps it and `along(k, g)` is `h_k` applied to such a
+/// vector. The joint NIS is gated on the prior
+/// `S_kl = h_k P h_l^T + r_k delta_kl`; on acceptance, with the gain vectors `a_m` of the
+/// components before `k`, `P_k h_k^T = a_k - sum_m a_m (h_k a_m) / s_m`. Nothing outside
+/// `gains` is written; `Ok(Err(outcome))` is a rejection.
+fn gate_then_sequence<T: Real, const L: usize, const D: usize>(
+    rows: &[ScalarMeasurement<'_, T>; D],
+    innovation: &[T; D],
+    gate: T,
+    gains: &mut [[T; L]; D],
+    along: impl Fn(usize, &[T; L]) -> T,
+) -> Result<Result<Accepted<T, D>, Outcome<T, D>>, FilterError> {
+    let mut s = [[T::ZERO; D]; D];
+    for (k, (sk, m)) in s.iter_mut().zip(rows).enumerate() {
+        for (skl, g) in sk.iter_mut().zip(gains.iter()) {
+            *skl = along(k, g);
+        }
+        if let Some(d) = sk.get_mut(k) {
+            *d += m.r;
+        }
+    }
+    let (variance, nis) = judge(&s, innovation)?;
+    if nis > gate {
+        return Ok(Err(Outcome {
+            innovation: *innovation,
+            variance,
+            nis,
+            accepted: false,
+        }));
+    }
+    let mut inv_s = [T::ZERO; D];
+    for (k, m) in rows.iter().enumerate() {
+        for mm in 0..k {
+            let (done, rest) = gains.split_at_mut(k);
+            if let (Some(gm), Some(gk), Some(&im)) = (done.get(mm), rest.first_mut(), inv_s.get(mm))
+            {
+                let c = along(k, gm) * im;
+                for (x, &y) in gk.iter_mut().zip(gm) {
+                    *x -= y * c;
+                }
+            }
+        }
+        let sk = gains.get(k).map_or(T::ZERO, |g| along(k, g)) + m.r;
+        if !positive(sk) {
+            return Err(FilterError::Diverged);
+        }
+        if let Some(is) = inv_s.get_mut(k) {
+            *is = T::ONE / sk;
+        }
+    }
+    Ok(Ok(Accepted {
+        variance,
+        nis,
+        inv_s,
+    }))
+}
+
 /// A gated measurement update of `D` scalar components, applied as sequential scalar updates.
 ///
 /// `innovation` is measured minus predicted at the prior state (`z - h(nominal) - H x`). The
@@ -436,79 +619,30 @@ pub fn joint_nis<T: Real, const D: usize>(s: &[[T; D]; D], y: &[T; D]) -> Option
 ///
 /// Errors (nothing changes): `NonFinite` for a non-finite Jacobian, noise or innovation,
 /// `NotPositive` when `S` is not positive definite, `Diverged` when a sequential variance is.
-pub fn gated_update<T: Real, const N: usize, const D: usize, const K: usize>(
+pub fn gated_update<T: Real, const N: usize, const D: usize, const K: usize, const G: usize>(
     p: &mut [T],
-    pending: &mut Pending<T, N, K>,
+    pending: &mut Pending<T, N, K, G>,
     x: &mut [T; N],
     rows: &[ScalarMeasurement<'_, T>; D],
     innovation: [T; D],
     gate: T,
 ) -> Result<Outcome<T, D>, FilterError> {
-    if !rows.iter().all(|m| m.h.is_finite() && m.r.is_finite()) {
-        return Err(FilterError::NonFinite);
-    }
-    if !innovation.iter().all(|y| y.is_finite()) {
-        return Err(FilterError::NonFinite);
-    }
-    // Prior: a_k = P h_k^T (P with the pending terms), S_kl = h_k a_l + r_k delta_kl.
+    check_inputs(rows, &innovation)?;
+    // Prior gain vectors a_k = P h_k^T (P with the pending terms).
     let mut a = [[T::ZERO; N]; D];
     let h = rows.each_ref().map(|m| m.h);
     rows_times_covariance(&h, p, &mut a);
     pending.correct(rows, &mut a);
-    let mut s = [[T::ZERO; D]; D];
-    for k in 0..D {
-        for l in 0..D {
-            s[k][l] = rows[k].h.dot(&a[l]);
-        }
-        s[k][k] += rows[k].r;
-    }
-    let mut variance = [T::ZERO; D];
-    for k in 0..D {
-        variance[k] = s[k][k];
-        if !positive(variance[k]) {
-            return Err(FilterError::NotPositive);
-        }
-    }
-    let nis = joint_nis(&s, &innovation).ok_or(FilterError::NotPositive)?;
-    if nis > gate {
-        return Ok(Outcome {
-            innovation,
-            variance,
-            nis,
-            accepted: false,
-        });
-    }
-    // Sequential form, from the prior P alone: with a_m the gain vectors of the components
-    // before k, P_k h_k^T = a_k - sum_m a_m (h_k a_m) / s_m. Everything is computed and checked
-    // before anything is written.
-    let mut inv_s = [T::ZERO; D];
-    for k in 0..D {
-        for m in 0..k {
-            let c = rows[k].h.dot(&a[m]) * inv_s[m];
-            let (done, rest) = a.split_at_mut(k);
-            if let (Some(am), Some(ak)) = (done.get(m), rest.first_mut()) {
-                for (v, &w) in ak.iter_mut().zip(am.iter()) {
-                    *v -= w * c;
-                }
-            }
-        }
-        let sk = rows[k].h.dot(&a[k]) + rows[k].r;
-        if !positive(sk) {
-            return Err(FilterError::Diverged);
-        }
-        inv_s[k] = T::ONE / sk;
-    }
+    let accepted =
+        match gate_then_sequence(rows, &innovation, gate, &mut a, |k, g| rows[k].h.dot(g))? {
+            Ok(accepted) => accepted,
+            Err(rejected) => return Ok(rejected),
+        };
+    let inv_s = accepted.inv_s;
     let mut x_new = *x;
     for (k, m) in rows.iter().enumerate() {
         // Innovation of component k at the current state.
-        let mut dx_h = T::ZERO;
-        for (&c, &h) in m.h.cols.iter().zip(m.h.vals) {
-            let c = usize::from(c);
-            if let (Some(&now), Some(&before)) = (x_new.get(c), x.get(c)) {
-                dx_h += h * (now - before);
-            }
-        }
-        let scaled = (innovation[k] - dx_h) * inv_s[k];
+        let scaled = (innovation[k] - state_change_along(&m.h, &x_new, x)) * inv_s[k];
         for (xi, &ai) in x_new.iter_mut().zip(a[k].iter()) {
             *xi += ai * scaled;
         }
@@ -522,17 +656,11 @@ pub fn gated_update<T: Real, const N: usize, const D: usize, const K: usize>(
     // stored before them, so its rounding error scales with that P, and after a strong update
     // the true covariance is much smaller than it (in f32 this is visible, e.g. the receiver
     // clock's variance collapsing at the first pseudorange of an epoch).
-    let strong = T::from_f64(STRONG_UPDATE);
-    if rows.iter().zip(&inv_s).any(|(m, &is)| m.r * is < strong) {
+    if accepted.any_strong(rows) {
         pending.flush(p);
     }
     *x = x_new;
-    Ok(Outcome {
-        innovation,
-        variance,
-        nis,
-        accepted: true,
-    })
+    Ok(accepted.outcome(innovation))
 }
 
 /// The transition matrix of a predict step: the identity except the rows listed, which are
@@ -567,10 +695,10 @@ impl<T: Real, const R: usize> Transition<'_, T, R> {
     /// `P <- Phi P Phi^T` over the packed upper triangle, after applying the pending
     /// downdates. Entries with neither index among the non-identity rows are untouched (they
     /// cannot change).
-    pub fn propagate_covariance<const N: usize, const K: usize>(
+    pub fn propagate_covariance<const N: usize, const K: usize, const G: usize>(
         &self,
         p: &mut [T],
-        pending: &mut Pending<T, N, K>,
+        pending: &mut Pending<T, N, K, G>,
     ) {
         pending.flush(p);
         // A = Phi_R P (R x N), from the old P, so that P can then be overwritten in place.
@@ -656,10 +784,10 @@ impl<const M: usize> SlotStates<M> {
     /// Sets the slot's states to zero and its covariance rows to zero except its diagonal,
     /// which becomes `variance` (a map-based initialisation, or forgetting the slot); the
     /// pending downdates are applied first.
-    pub fn reset<T: Real, const N: usize, const K: usize>(
+    pub fn reset<T: Real, const N: usize, const K: usize, const G: usize>(
         &self,
         p: &mut [T],
-        pending: &mut Pending<T, N, K>,
+        pending: &mut Pending<T, N, K, G>,
         x: &mut [T; N],
         variance: [T; M],
     ) {
@@ -683,10 +811,10 @@ impl<const M: usize> SlotStates<M> {
     /// Jacobian with respect to the filter states and `noise = N N^T` the contribution of the
     /// initialisation's own noise (upper triangle used). The pending downdates are applied
     /// first.
-    pub fn initialise<T: Real, const N: usize, const K: usize>(
+    pub fn initialise<T: Real, const N: usize, const K: usize, const G: usize>(
         &self,
         p: &mut [T],
-        pending: &mut Pending<T, N, K>,
+        pending: &mut Pending<T, N, K, G>,
         x: &mut [T; N],
         j: &[SparseRow<'_, T>; M],
         noise: &[[T; M]; M],
@@ -724,9 +852,9 @@ impl<const M: usize> SlotStates<M> {
 mod tests {
     use super::*;
 
-    const N: usize = 5;
+    pub(super) const N: usize = 5;
 
-    fn unpack(p: &[f64]) -> [[f64; N]; N] {
+    pub(super) fn unpack(p: &[f64]) -> [[f64; N]; N] {
         let mut m = [[0.0; N]; N];
         for (i, row) in m.iter_mut().enumerate() {
             for (j, v) in row.iter_mut().enumerate() {
@@ -736,7 +864,7 @@ mod tests {
         m
     }
 
-    fn pack(m: &[[f64; N]; N]) -> Vec<f64> {
+    pub(super) fn pack(m: &[[f64; N]; N]) -> Vec<f64> {
         let mut p = vec![0.0; packed_len(N)];
         for i in 0..N {
             for j in i..N {
@@ -747,7 +875,7 @@ mod tests {
     }
 
     /// A symmetric positive definite test matrix: B B^T + I.
-    fn spd() -> [[f64; N]; N] {
+    pub(super) fn spd() -> [[f64; N]; N] {
         let b = [
             [1.0, 0.2, -0.3, 0.0, 0.5],
             [0.1, 2.0, 0.4, -0.2, 0.0],
@@ -785,7 +913,7 @@ mod tests {
         m
     }
 
-    fn close(a: &[[f64; N]; N], b: &[[f64; N]; N]) {
+    pub(super) fn close(a: &[[f64; N]; N], b: &[[f64; N]; N]) {
         for i in 0..N {
             for j in 0..N {
                 assert!(

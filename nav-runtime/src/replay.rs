@@ -234,6 +234,9 @@ pub struct ReplayCounts {
     pub landmark_initialised: u32,
     /// Tracks banned as moving.
     pub landmark_banned: u32,
+    /// Landmarks dropped because their update's innovation covariance was not positive
+    /// definite (see `FrameReport::unusable`).
+    pub landmark_unusable: u32,
     /// Observations skipped by the landmark manager, or beyond [`MAX_OBSERVATIONS`].
     pub landmark_skipped: u32,
     /// Horizontal error (east, north, m) of the nominal against the last truth record.
@@ -427,6 +430,7 @@ where
                 c.landmark_rejected += r.rejected as u32;
                 c.landmark_initialised += r.initialised as u32;
                 c.landmark_banned += r.banned as u32;
+                c.landmark_unusable += r.unusable as u32;
                 c.landmark_skipped += r.skipped as u32 + beyond;
                 Ok(Step::Camera(r))
             }

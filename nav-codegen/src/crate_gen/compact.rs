@@ -402,6 +402,12 @@ impl Gen<'_> {
             TokenStream::new()
         };
         let f = ident(name);
+        let grouped = m.slot.is_none() && !self.grouped_states.is_empty();
+        let call = if grouped {
+            quote!(packed::gated_update_grouped(&mut self.p, &mut self.pending, &mut self.x, &rows, innovation, gate::#gate, &GROUPED_STATES))
+        } else {
+            quote!(packed::gated_update(&mut self.p, &mut self.pending, &mut self.x, &rows, innovation, gate::#gate))
+        };
         let tokens = quote! {
             #[doc = #doc]
             #vis fn #f(&mut self, #slot_param #inputs_param #meas_param #last) -> Result<Outcome<#real, #dl>, FilterError> {
@@ -411,7 +417,7 @@ impl Gen<'_> {
                 #(#lets)*
                 let rows = [#(#rows),*];
                 let innovation = [#(#innovations),*];
-                packed::gated_update(&mut self.p, &mut self.pending, &mut self.x, &rows, innovation, gate::#gate)
+                #call
             }
         };
         Ok((tokens, body.operations, body.fused))

@@ -1,0 +1,500 @@
+//! Updates whose Jacobian rows all lie in a few states, held as one low-rank block.
+//!
+//! A GNSS epoch brings two scalars per satellite, and every one of them depends on the same
+//! handful of states (horizontal position, velocity, receiver clock). Each scalar update
+//! subtracts `a a^T / s` with `a = P h^T`; since `h` lives on those states `B`, `a` is a
+//! combination of the columns `C = P[:, B]` of the covariance as it was before the epoch:
+//! `a = C v`. So however many scalars the epoch has, together they subtract `C W C^T` with `W`
+//! of size `|B| x |B|`, and everything an update needs (its innovation variance, its gain
+//! along `B`) follows from `C[B, :]` and `W` in `|B|`-dimensional arithmetic:
+//!
+//! - `P h^T = C (h_B - W A h_B)` with `A = C[B, :]`, the covariance of `B` at the start;
+//! - `h P h^T = (A h_B) . (h_B - W A h_B)`.
+//!
+//! Sixteen scalars over six states then cost six rank-one passes over P instead of sixteen.
+//! The block is exact: it is the same sequence of gated scalar updates, only the covariance
+//! step is written in the basis `C`. Any other update, predict or reader closes the block
+//! first ([`Pending`] does it), which turns it into ordinary held terms.
+
+use super::{
+    all_finite, gate_then_sequence, gated_update, rows_times_covariance, state_change_along,
+    subtract_terms, Pending, ScalarMeasurement, SparseRow,
+};
+use crate::filter::{FilterError, Outcome};
+use crate::math::Real;
+
+/// The open block of grouped updates (see the module documentation).
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct Group<T, const N: usize, const G: usize> {
+    /// `true` while the block holds updates.
+    open: bool,
+    /// The states the block was opened on, ascending.
+    basis: [u16; G],
+    /// `c[a]`: column `basis[a]` of the covariance when the block was opened.
+    c: [[T; N]; G],
+    /// The block subtracts `C W C^T` (`W` symmetric).
+    w: [[T; G]; G],
+    /// The first `G` accepted components' `v_k` (`P h_k^T = C v_k`) and `1 / s_k`: with at
+    /// most `G` of them the block closes into those rank-one terms.
+    v: [[T; G]; G],
+    /// See `v`.
+    inv_s: [T; G],
+    /// Components accepted into the block.
+    count: usize,
+}
+
+impl<T: Real, const N: usize, const G: usize> Group<T, N, G> {
+    /// A closed block.
+    pub(super) const fn new() -> Self {
+        Self {
+            open: false,
+            basis: [0; G],
+            c: [[T::ZERO; N]; G],
+            w: [[T::ZERO; G]; G],
+            v: [[T::ZERO; G]; G],
+            inv_s: [T::ZERO; G],
+            count: 0,
+        }
+    }
+
+    /// `true` while the block holds updates.
+    pub(super) const fn is_open(&self) -> bool {
+        self.open
+    }
+
+    fn is_open_on(&self, basis: &[u16; G]) -> bool {
+        self.open && self.basis == *basis
+    }
+
+    /// `(C W C^T)_ij`: what the block subtracts from entry `(i, j)`.
+    pub(super) fn correction(&self, i: usize, j: usize) -> T {
+        if !self.open {
+            return T::ZERO;
+        }
+        let ci = self
+            .c
+            .each_ref()
+            .map(|ca| ca.get(i).copied().unwrap_or(T::ZERO));
+        let cj = self
+            .c
+            .each_ref()
+            .map(|ca| ca.get(j).copied().unwrap_or(T::ZERO));
+        dot(&ci, &mat_vec(&self.w, &cj))
+    }
+
+    /// `a <- a - C W C^T h^T`: turns `a = P h^T` without the block into `P h^T` with it.
+    pub(super) fn correct(&self, h: &SparseRow<'_, T>, a: &mut [T; N]) {
+        if !self.open {
+            return;
+        }
+        let cth = self.c.each_ref().map(|ca| h.dot(ca));
+        subtract_columns(a, 0, &self.c, &mat_vec(&self.w, &cth));
+    }
+
+    /// `P <- P - C W C^T` in one pass over the packed upper triangle (row `i`'s weights are
+    /// `W C[i, :]^T`); the block stays as it is.
+    pub(super) fn apply(&self, p: &mut [T]) {
+        if !self.open {
+            return;
+        }
+        let mut rest: &mut [T] = p;
+        for i in 0..N {
+            let Some((row, tail)) = core::mem::take(&mut rest).split_at_mut_checked(N - i) else {
+                return;
+            };
+            rest = tail;
+            let ci = self
+                .c
+                .each_ref()
+                .map(|ca| ca.get(i).copied().unwrap_or(T::ZERO));
+            subtract_columns(row, i, &self.c, &mat_vec(&self.w, &ci));
+        }
+    }
+
+    /// How many rank-one terms the block is, when it is at most `G` of them (then
+    /// [`Group::term`] gives them); `None` when it took more components than that.
+    pub(super) fn as_terms(&self) -> Option<usize> {
+        (self.count <= G).then_some(self.count)
+    }
+
+    /// Rank-one term `k` (`k < count <= G`): `(C v_k, 1 / s_k)`.
+    pub(super) fn term(&self, k: usize) -> ([T; N], T) {
+        match (self.v.get(k), self.inv_s.get(k)) {
+            (Some(vk), Some(&sk)) => (combine(&self.c, vk), sk),
+            _ => ([T::ZERO; N], T::ZERO),
+        }
+    }
+
+    /// Marks the block closed (its contents stay readable until the next [`Group::begin`]).
+    pub(super) fn forget(&mut self) {
+        self.open = false;
+    }
+
+    /// Opens the block on `basis`, `c` being the covariance's columns there.
+    fn begin(&mut self, basis: &[u16; G], c: [[T; N]; G]) {
+        *self = Self {
+            open: true,
+            basis: *basis,
+            c,
+            ..Self::new()
+        };
+    }
+
+    /// Components the block holds.
+    pub(super) const fn count(&self) -> usize {
+        self.count
+    }
+
+    /// Holds one more accepted component: `W += v v^T / s`.
+    fn add(&mut self, v: &[T; G], inv_s: T) {
+        for (wa, &va) in self.w.iter_mut().zip(v) {
+            for (wab, &vb) in wa.iter_mut().zip(v) {
+                *wab += va * vb * inv_s;
+            }
+        }
+        if let (Some(slot), Some(s)) = (self.v.get_mut(self.count), self.inv_s.get_mut(self.count))
+        {
+            *slot = *v;
+            *s = inv_s;
+        }
+        self.count += 1;
+    }
+}
+
+fn dot<T: Real, const G: usize>(a: &[T; G], b: &[T; G]) -> T {
+    let mut s = T::ZERO;
+    for (&x, &y) in a.iter().zip(b) {
+        s += x * y;
+    }
+    s
+}
+
+fn mat_vec<T: Real, const G: usize>(m: &[[T; G]; G], v: &[T; G]) -> [T; G] {
+    m.each_ref().map(|row| dot(row, v))
+}
+
+/// `dst[j - from] -= sum_a w_a c_a[j]`: the flush kernel over the block's columns, compiled
+/// once for every use (a row of P, a gain correction, a gain vector).
+#[inline(never)]
+fn subtract_columns<T: Real, const N: usize, const G: usize>(
+    dst: &mut [T],
+    from: usize,
+    c: &[[T; N]; G],
+    w: &[T; G],
+) {
+    subtract_terms(dst, from, c, w);
+}
+
+/// `C v` (the columns `c[a]` weighted by `v[a]`).
+fn combine<T: Real, const N: usize, const G: usize>(c: &[[T; N]; G], v: &[T; G]) -> [T; N] {
+    let mut out = [T::ZERO; N];
+    subtract_columns(&mut out, 0, c, &v.map(|x| -x));
+    out
+}
+
+/// Each row's Jacobian in basis coordinates, `None` when a row has a column outside the basis.
+fn in_basis<T: Real, const D: usize, const G: usize>(
+    rows: &[ScalarMeasurement<'_, T>; D],
+    basis: &[u16; G],
+) -> Option<[[T; G]; D]> {
+    let mut out = [[T::ZERO; G]; D];
+    for (hb, m) in out.iter_mut().zip(rows) {
+        for (&c, &v) in m.h.cols.iter().zip(m.h.vals) {
+            let at = basis.iter().position(|&b| b == c)?;
+            *hb.get_mut(at)? = v;
+        }
+    }
+    Some(out)
+}
+
+impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G> {
+    /// Columns `basis` of the covariance (with the held terms; the block must be closed),
+    /// one at a time through the one-row kernels the scalar updates use anyway (`map` over
+    /// the `u16` indices: nothing large is copied).
+    fn columns(&self, p: &[T], basis: &[u16; G]) -> [[T; N]; G] {
+        let one = [T::ONE];
+        basis.map(|b| {
+            let b = [b];
+            let unit = [ScalarMeasurement {
+                h: SparseRow {
+                    cols: &b,
+                    vals: &one,
+                },
+                r: T::ZERO,
+            }];
+            let mut column = [[T::ZERO; N]; 1];
+            rows_times_covariance(&[unit[0].h], p, &mut column);
+            self.correct(&unit, &mut column);
+            let [column] = column;
+            column
+        })
+    }
+}
+
+/// [`gated_update`] for a measurement whose Jacobian rows lie in the states `basis`: the
+/// same gate, outcome and sequential scalar updates, with the covariance step held in the
+/// pending buffer's block over `basis` (see the module documentation). Updates over the same
+/// basis that follow one another share the block; any other operation closes it. A row with a
+/// column outside `basis` takes the ordinary path.
+///
+/// Errors and rejections change nothing, as for [`gated_update`].
+pub fn gated_update_grouped<
+    T: Real,
+    const N: usize,
+    const D: usize,
+    const K: usize,
+    const G: usize,
+>(
+    p: &mut [T],
+    pending: &mut Pending<T, N, K, G>,
+    x: &mut [T; N],
+    rows: &[ScalarMeasurement<'_, T>; D],
+    innovation: [T; D],
+    gate: T,
+    basis: &[u16; G],
+) -> Result<Outcome<T, D>, FilterError> {
+    super::check_inputs(rows, &innovation)?;
+    let Some(hb) = in_basis(rows, basis) else {
+        return gated_update(p, pending, x, rows, innovation, gate);
+    };
+    if pending.group.is_open() && !pending.group.is_open_on(basis) {
+        // A block over other states is open (one filter uses one basis; this keeps a second
+        // one correct): the ordinary path, which closes it when accepted.
+        return gated_update(p, pending, x, rows, innovation, gate);
+    }
+    // The block's columns and W, or the covariance's columns now for a block to begin.
+    let fresh = if pending.group.is_open_on(basis) {
+        None
+    } else {
+        Some(pending.columns(p, basis))
+    };
+    let (c, w) = match &fresh {
+        Some(c) => (c, [[T::ZERO; G]; G]),
+        None => (&pending.group.c, pending.group.w),
+    };
+    // A = P[B, B] at the start of the block; ah_k = A h_k (so that h_k . (C u) = ah_k . u),
+    // v_k = h_k - W ah_k (so that P h_k^T = C v_k).
+    let a = c
+        .each_ref()
+        .map(|ca| basis.map(|b| ca.get(usize::from(b)).copied().unwrap_or(T::ZERO)));
+    let ah = hb.each_ref().map(|h| mat_vec(&a, h));
+    let mut v = [[T::ZERO; G]; D];
+    for ((vk, hk), ahk) in v.iter_mut().zip(&hb).zip(&ah) {
+        let wah = mat_vec(&w, ahk);
+        for ((x, &h), &d) in vk.iter_mut().zip(hk).zip(&wah) {
+            *x = h - d;
+        }
+    }
+    let along = |k: usize, g: &[T; G]| ah.get(k).map_or(T::ZERO, |a| dot(a, g));
+    let accepted = match gate_then_sequence(rows, &innovation, gate, &mut v, along)? {
+        Ok(accepted) => accepted,
+        Err(rejected) => return Ok(rejected),
+    };
+    let inv_s = accepted.inv_s;
+    let mut x_new = *x;
+    for (k, m) in rows.iter().enumerate() {
+        let scaled = (innovation[k] - state_change_along(&m.h, &x_new, x)) * inv_s[k];
+        let gain = combine(c, &v[k]);
+        for (xi, &gi) in x_new.iter_mut().zip(&gain) {
+            *xi += gi * scaled;
+        }
+    }
+    if !(all_finite(&x_new) && v.iter().all(|vk| all_finite(vk))) {
+        return Err(FilterError::Diverged);
+    }
+    if let Some(c) = fresh {
+        pending.close_group(p);
+        pending.group.begin(basis, c);
+    }
+    for (vk, &sk) in v.iter().zip(&inv_s) {
+        pending.group.add(vk, sk);
+    }
+    // A strong update is applied at once, as in `gated_update`; so is a block of `K`
+    // components, the most the held terms would take before a flush (each component
+    // subtracts from the covariance the block began with, and its rounding grows with their
+    // number as it does for the held terms).
+    if accepted.any_strong(rows) || pending.group.count() >= K {
+        pending.flush(p);
+    }
+    *x = x_new;
+    Ok(accepted.outcome(innovation))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::{close, pack, spd, unpack, N};
+    use super::super::Transition;
+    use super::*;
+
+    /// The grouped states.
+    const BASIS: [u16; 3] = [0, 1, 3];
+
+    fn row<'a>(cols: &'a [u16], vals: &'a [f64], r: f64) -> ScalarMeasurement<'a, f64> {
+        ScalarMeasurement {
+            h: SparseRow { cols, vals },
+            r,
+        }
+    }
+
+    /// What a run of [`sequence`] ends with: the covariance (flushed), the state, each
+    /// update's (accepted, NIS), and entry (0, 3) read through the buffer after each step.
+    type Run = (Vec<f64>, [f64; N], Vec<(bool, f64)>, Vec<f64>);
+
+    /// The same sequence of updates over the basis (one- and two-component, one rejected),
+    /// updates on other states, and a predict; `grouped` sends those over the basis through
+    /// [`gated_update_grouped`], otherwise everything goes through [`gated_update`]. `every`
+    /// is how many steps pass between the updates on other states (which close the block).
+    fn sequence<const K: usize>(grouped: bool, every: usize) -> Run {
+        let one = [row(&[0, 3], &[1.0, -0.4], 6.0)];
+        let two = [
+            row(&[1], &[0.8], 3.0),
+            row(&[0, 1, 3], &[0.3, 1.0, 0.5], 4.0),
+        ];
+        let other = [row(&[2, 4], &[1.0, 0.6], 5.0)];
+        let t = Transition {
+            rows: &[0u16, 2],
+            phi: [
+                SparseRow {
+                    cols: &[0, 1],
+                    vals: &[1.0, 0.1],
+                },
+                SparseRow {
+                    cols: &[2, 3],
+                    vals: &[0.9, 0.2],
+                },
+            ],
+        };
+        let mut p = pack(&spd());
+        let mut x = [0.0; N];
+        let mut pending = Pending::<f64, N, K, 3>::new();
+        let (mut outcomes, mut entries) = (Vec::new(), Vec::new());
+        for step in 0..30 {
+            let y = 0.07 * step as f64 - 0.5;
+            let (p, pending, x) = (&mut p, &mut pending, &mut x);
+            let out = if step % every == every - 1 {
+                let o = gated_update(p, pending, x, &other, [y], 1e9).expect("other");
+                (o.accepted, o.nis)
+            } else if step == 13 {
+                t.propagate_covariance(p, pending);
+                assert!(pending.is_empty(), "predict applies everything held");
+                (true, 0.0)
+            } else if step % 5 == 3 {
+                // Far outside its gate: rejected, nothing changes.
+                let o = if grouped {
+                    gated_update_grouped(p, pending, x, &one, [1e4], 9.0, &BASIS)
+                } else {
+                    gated_update(p, pending, x, &one, [1e4], 9.0)
+                }
+                .expect("rejected");
+                (o.accepted, o.nis)
+            } else if step % 4 == 2 {
+                let o = if grouped {
+                    gated_update_grouped(p, pending, x, &two, [y, 0.5 * y], 1e9, &BASIS)
+                } else {
+                    gated_update(p, pending, x, &two, [y, 0.5 * y], 1e9)
+                }
+                .expect("two");
+                (o.accepted, o.nis)
+            } else {
+                let o = if grouped {
+                    gated_update_grouped(p, pending, x, &one, [y], 1e9, &BASIS)
+                } else {
+                    gated_update(p, pending, x, &one, [y], 1e9)
+                }
+                .expect("one");
+                (o.accepted, o.nis)
+            };
+            outcomes.push(out);
+            entries.push(pending.entry(p, 0, 3));
+        }
+        let mut copy = p.clone();
+        pending.apply(&mut copy);
+        pending.flush(&mut p);
+        close(&unpack(&copy), &unpack(&p));
+        (p, x, outcomes, entries)
+    }
+
+    fn same(a: &Run, b: &Run) {
+        close(&unpack(&a.0), &unpack(&b.0));
+        for i in 0..N {
+            assert!(
+                (a.1[i] - b.1[i]).abs() < 1e-12,
+                "x{i}: {} vs {}",
+                a.1[i],
+                b.1[i]
+            );
+        }
+        for (k, (&(acc_a, nis_a), &(acc_b, nis_b))) in a.2.iter().zip(&b.2).enumerate() {
+            assert_eq!(acc_a, acc_b, "step {k}");
+            assert!(
+                (nis_a - nis_b).abs() < 1e-10 * (1.0 + nis_b),
+                "step {k}: NIS"
+            );
+        }
+        for (k, (&ea, &eb)) in a.3.iter().zip(&b.3).enumerate() {
+            assert!(
+                (ea - eb).abs() < 1e-12 * (1.0 + eb.abs()),
+                "step {k}: P(0, 3)"
+            );
+        }
+    }
+
+    #[test]
+    fn grouped_updates_equal_the_ordinary_ones() {
+        let reference = sequence::<16>(false, 6);
+        assert!(reference.2.iter().any(|&(accepted, _)| !accepted));
+        // Blocks of up to 5 steps (more components than the basis: closed by applying it)
+        // and of 1-2 steps (at most 3 components: closed into held terms); buffers of one
+        // term (every closing flushes) to 16.
+        for every in [6, 3] {
+            let reference = sequence::<16>(false, every);
+            for run in [
+                sequence::<1>(true, every),
+                sequence::<4>(true, every),
+                sequence::<16>(true, every),
+            ] {
+                same(&run, &reference);
+            }
+        }
+        same(&sequence::<4>(false, 6), &reference);
+    }
+
+    #[test]
+    fn a_rejected_or_bad_grouped_update_changes_nothing() {
+        let one = [row(&[0, 3], &[1.0, -0.4], 6.0)];
+        let mut p = pack(&spd());
+        let mut x = [0.0; N];
+        let mut pending = Pending::<f64, N, 4, 3>::new();
+        for (fresh, y) in [(true, 0.3), (false, 0.2)] {
+            let before = (p.clone(), x, pending.clone());
+            assert_eq!(pending.holds_group(), !fresh);
+            let out = gated_update_grouped(&mut p, &mut pending, &mut x, &one, [1e4], 9.0, &BASIS)
+                .expect("gated");
+            assert!(!out.accepted);
+            let bad = [row(&[0, 3], &[f64::NAN, 1.0], 6.0)];
+            assert_eq!(
+                gated_update_grouped(&mut p, &mut pending, &mut x, &bad, [y], 9.0, &BASIS),
+                Err(FilterError::NonFinite)
+            );
+            let indefinite = [row(&[0, 3], &[1.0, 1.0], -1e9)];
+            assert_eq!(
+                gated_update_grouped(&mut p, &mut pending, &mut x, &indefinite, [y], 9.0, &BASIS),
+                Err(FilterError::NotPositive)
+            );
+            assert!(before == (p.clone(), x, pending.clone()), "nothing changed");
+            let out = gated_update_grouped(&mut p, &mut pending, &mut x, &one, [y], 9.0, &BASIS)
+                .expect("accepted");
+            assert!(out.accepted && pending.holds_group());
+        }
+        // A row outside the basis takes the ordinary path (which closes the block).
+        let other = [row(&[2], &[1.0], 5.0)];
+        let out = gated_update_grouped(&mut p, &mut pending, &mut x, &other, [0.1], 9.0, &BASIS)
+            .expect("other");
+        assert!(out.accepted && !pending.holds_group());
+        assert_eq!(
+            pending.len(),
+            3,
+            "two grouped components and the other update held"
+        );
+    }
+}
