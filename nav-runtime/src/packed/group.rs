@@ -13,8 +13,11 @@
 //!
 //! Sixteen scalars over six states then cost six rank-one passes over P instead of sixteen.
 //! The block is exact: it is the same sequence of gated scalar updates, only the covariance
-//! step is written in the basis `C`. Any other update, predict or reader closes the block
-//! first ([`Pending`] does it), which turns it into ordinary held terms.
+//! step is written in the basis `C`. Any other update, a predict or a slot operation closes
+//! the block first ([`Pending`] does it): into ordinary held terms when it has at most `|B|`
+//! components, else by one pass that subtracts `C W C^T`. Readers see it
+//! ([`Pending::entry`]). It holds at most `K` components, the held terms' own bound, and a
+//! strong update applies it at once, as it does them.
 
 use super::{
     all_finite, gate_then_sequence, gated_update, rows_times_covariance, state_change_along,
@@ -234,8 +237,9 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
 /// [`gated_update`] for a measurement whose Jacobian rows lie in the states `basis`: the
 /// same gate, outcome and sequential scalar updates, with the covariance step held in the
 /// pending buffer's block over `basis` (see the module documentation). Updates over the same
-/// basis that follow one another share the block; any other operation closes it. A row with a
-/// column outside `basis` takes the ordinary path.
+/// basis that follow one another share the block, up to `K` components; any other update, a
+/// predict or a slot operation closes it. A row with a column outside `basis`, or a block open
+/// over other states, takes the ordinary path.
 ///
 /// Errors and rejections change nothing, as for [`gated_update`].
 pub fn gated_update_grouped<
