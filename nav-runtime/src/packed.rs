@@ -60,21 +60,41 @@ impl<T: Real> SparseRow<'_, T> {
     }
 }
 
-/// `out_r = P h_r^T` for each sparse row `h_r`: sums of the columns of P their nonzeros pick.
+/// `out_r += P h_r^T` for each sparse row `h_r` (the callers pass zeros): sums of the columns of
+/// P their nonzeros pick.
 ///
-/// Column `c` of the symmetric P is, above the diagonal, the entries `(j, c)`, `j < c`, of the
-/// rows above (stride shrinking by one per row), and from the diagonal down packed row `c`
-/// itself (contiguous, copied as one run). Each column some `h_r` uses is unpacked once (the
-/// rows' columns are ascending: one cursor per row), then added, scaled, into every `out_r`
-/// that uses it, in a loop of fixed length that vectorises. Not inlined: its callers are many
-/// and its loops dwarf a call.
-#[inline(never)]
+/// The columns the rows use are unpacked [`COLUMN_BATCH`] at a time, ascending, into one
+/// contiguous block (column `c` of the symmetric P is, above the diagonal, the entries
+/// `(j, c)`, `j < c`, of the rows above, stride shrinking by one per row, and from the diagonal
+/// down packed row `c` itself, copied as one run). Each row then adds its nonzeros' columns in
+/// runs that are consecutive in the block, up to [`TERM_GROUP`] columns per pass over its
+/// output: on a scalar FPU a column value is one load and one multiply-add, and the output is
+/// loaded and stored once per pass instead of once per column. Two consecutive rows with the
+/// same columns in a batch (a measurement's components, the rows of Phi over the same
+/// states) share each load. Nothing is computed for a column a row does not use. Not inlined:
+/// its callers are many and its loops dwarf a call.
+#[inline(always)]
 fn rows_times_covariance<T: Real, const N: usize, const R: usize>(
     rows: &[SparseRow<'_, T>; R],
     p: &[T],
     out: &mut [[T; N]; R],
 ) {
-    *out = [[T::ZERO; N]; R];
+    if cfg!(target_arch = "arm") {
+        columns_in_runs(rows, p, out);
+    } else {
+        column_by_column(rows, p, out);
+    }
+}
+
+/// [`rows_times_covariance`] one column at a time: each column some row uses is unpacked once,
+/// then added, scaled, into every output that uses it, in a loop of fixed length that
+/// vectorises (the faster form on SIMD hosts).
+#[inline(never)]
+fn column_by_column<T: Real, const N: usize, const R: usize>(
+    rows: &[SparseRow<'_, T>; R],
+    p: &[T],
+    out: &mut [[T; N]; R],
+) {
     let mut cursor = [0usize; R];
     let mut column = [T::ZERO; N];
     // Next column any row still has (ascending), until all are used.
@@ -85,18 +105,7 @@ fn rows_times_covariance<T: Real, const N: usize, const R: usize>(
         .min()
     {
         let c = usize::from(c);
-        let (above, below) = column.split_at_mut(c.min(N));
-        // (j, c) for j < c: packed index c at j = 0, then one row further, one column closer.
-        let mut index = c;
-        for (j, v) in above.iter_mut().enumerate() {
-            *v = p.get(index).copied().unwrap_or(T::ZERO);
-            index += N - j - 1;
-        }
-        let start = packed_index(N, c.min(N), c.min(N));
-        match p.get(start..start + below.len()) {
-            Some(run) => below.copy_from_slice(run),
-            None => below.fill(T::ZERO),
-        }
+        unpack_column(p, c, &mut column);
         for ((o, row), at) in out.iter_mut().zip(rows).zip(cursor.iter_mut()) {
             if row.cols.get(*at).map(|&k| usize::from(k)) != Some(c) {
                 continue;
@@ -108,6 +117,172 @@ fn rows_times_covariance<T: Real, const N: usize, const R: usize>(
             }
         }
     }
+}
+
+/// [`rows_times_covariance`] in runs of columns (the faster form on a scalar FPU).
+#[inline(never)]
+fn columns_in_runs<T: Real, const N: usize, const R: usize>(
+    rows: &[SparseRow<'_, T>; R],
+    p: &[T],
+    out: &mut [[T; N]; R],
+) {
+    // The columns any row uses.
+    let mut used = [false; N];
+    for row in rows {
+        for &c in row.cols {
+            if let Some(u) = used.get_mut(usize::from(c)) {
+                *u = true;
+            }
+        }
+    }
+    // position[c]: where column c sits in the block while its batch is unpacked.
+    let mut position = [u8::MAX; N];
+    let mut block = [[T::ZERO; N]; COLUMN_BATCH];
+    let mut cursor = [0usize; R];
+    let mut next = 0;
+    while next < N {
+        // Unpack the next batch of used columns (ascending), up to `last`.
+        let mut len = 0;
+        let mut last = 0;
+        while next < N && len < COLUMN_BATCH {
+            if used.get(next) == Some(&true) {
+                if let (Some(column), Some(at)) = (block.get_mut(len), position.get_mut(next)) {
+                    unpack_column(p, next, column);
+                    *at = len as u8;
+                }
+                len += 1;
+                last = next;
+            }
+            next += 1;
+        }
+        if len == 0 {
+            break;
+        }
+        // Each row's entries in this batch are the next ones up to `last` (columns
+        // ascending), cut into runs of consecutive block columns; two rows with the same
+        // columns here (the components of one measurement, say) go through together.
+        let mut r = 0;
+        while let Some(row) = rows.get(r) {
+            let at = cursor.get(r).copied().unwrap_or(0);
+            let end = batch_end(row.cols, at, last);
+            let pair = rows.get(r + 1).and_then(|next| {
+                let at_next = cursor.get(r + 1).copied().unwrap_or(0);
+                let end_next = batch_end(next.cols, at_next, last);
+                (next.cols.get(at_next..end_next) == row.cols.get(at..end))
+                    .then(|| next.vals.get(at_next..end_next))
+                    .flatten()
+            });
+            let (Some(cols), Some(vals)) = (row.cols.get(at..end), row.vals.get(at..end)) else {
+                break;
+            };
+            let Some((o, below)) = out.get_mut(r..).and_then(|o| o.split_first_mut()) else {
+                break;
+            };
+            let mut k = 0;
+            while let Some(&c) = cols.get(k) {
+                let first = position.get(usize::from(c)).map_or(0, |&b| usize::from(b));
+                let mut run = 1;
+                while cols.get(k + run).is_some_and(|&n| {
+                    position.get(usize::from(n)).map(|&b| usize::from(b)) == Some(first + run)
+                }) {
+                    run += 1;
+                }
+                let columns = block.get(first..first + run).unwrap_or(&[]);
+                let weights = vals.get(k..k + run).unwrap_or(&[]);
+                match (pair, below.first_mut()) {
+                    (Some(vals_next), Some(o_next)) => {
+                        let weights_next = vals_next.get(k..k + run).unwrap_or(&[]);
+                        add_columns_pair(o, o_next, columns, weights, weights_next);
+                    }
+                    _ => add_columns(o, columns, weights),
+                }
+                k += run;
+            }
+            let done = if pair.is_some() { 2 } else { 1 };
+            for c in cursor.iter_mut().skip(r).take(done) {
+                *c += cols.len();
+            }
+            r += done;
+        }
+        for b in position.iter_mut().take(last + 1) {
+            *b = u8::MAX;
+        }
+    }
+}
+
+/// Columns of P unpacked per batch in [`rows_times_covariance`] (at most 255: positions are
+/// `u8`).
+const COLUMN_BATCH: usize = 8;
+
+/// `column <- P[:, c]`.
+#[inline]
+fn unpack_column<T: Real, const N: usize>(p: &[T], c: usize, column: &mut [T; N]) {
+    let (above, below) = column.split_at_mut(c.min(N));
+    // (j, c) for j < c: packed index c at j = 0, then one row further, one column closer.
+    let mut index = c;
+    for (j, v) in above.iter_mut().enumerate() {
+        *v = p.get(index).copied().unwrap_or(T::ZERO);
+        index += N - j - 1;
+    }
+    let start = packed_index(N, c.min(N), c.min(N));
+    match p.get(start..start + below.len()) {
+        Some(run) => below.copy_from_slice(run),
+        None => below.fill(T::ZERO),
+    }
+}
+
+/// Index of the first of `cols[at..]` past column `last`.
+fn batch_end(cols: &[u16], at: usize, last: usize) -> usize {
+    let rest = cols.get(at..).unwrap_or(&[]);
+    at + rest
+        .iter()
+        .position(|&c| usize::from(c) > last)
+        .unwrap_or(rest.len())
+}
+
+/// `out += sum_k w_k columns_k` (at most [`COLUMN_BATCH`] columns).
+#[inline]
+fn add_columns<T: Real, const N: usize>(out: &mut [T; N], columns: &[[T; N]], w: &[T]) {
+    let negated = negated_weights(w);
+    run_passes(
+        columns,
+        &mut OneRow {
+            dst: out,
+            from: 0,
+            w: &negated,
+        },
+    );
+}
+
+/// [`add_columns`] into two outputs with their own weights, each column value loaded once.
+#[inline]
+fn add_columns_pair<T: Real, const N: usize>(
+    out: &mut [T; N],
+    out_next: &mut [T; N],
+    columns: &[[T; N]],
+    w: &[T],
+    w_next: &[T],
+) {
+    let (negated, negated_next) = (negated_weights(w), negated_weights(w_next));
+    run_passes(
+        columns,
+        &mut TwoRows {
+            upper: out,
+            lower: out_next,
+            from: 0,
+            w: [&negated, &negated_next],
+        },
+    );
+}
+
+/// `-w`, for the subtracting kernels to add.
+#[inline(always)]
+fn negated_weights<T: Real>(w: &[T]) -> [T; COLUMN_BATCH] {
+    let mut out = [T::ZERO; COLUMN_BATCH];
+    for (o, &v) in out.iter_mut().zip(w) {
+        *o = -v;
+    }
+    out
 }
 
 /// One scalar component of a measurement: its Jacobian row and noise variance.
@@ -124,12 +299,11 @@ pub struct ScalarMeasurement<'a, T> {
 /// A scalar update changes every entry of a structurally full P by a rank-one term
 /// `a a^T / s` (`a = P h^T`). Applying each term as it comes rewrites all `N (N + 1) / 2`
 /// entries per scalar; keeping up to `K` terms here and applying them in one pass
-/// ([`Pending::flush`]) loads and stores each entry once per 4 held scalars (the terms go in
-/// groups of four, see `subtract_terms`), and the pass runs down contiguous rows of P and of
-/// the terms. Nothing is approximated: the
-/// covariance is always `P - sum_k a_k a_k^T / s_k`, later updates compute their gain from it
-/// ([`gated_update`]), and every reader either flushes first or asks for the corrected entry
-/// ([`Pending::entry`]).
+/// ([`Pending::flush`]) loads and stores each entry once per eight held scalars, two rows of P
+/// at a time (see `subtract_from_triangle`), down contiguous rows of P and of the terms.
+/// Nothing is approximated: the covariance is always `P - sum_k a_k a_k^T / s_k`, later
+/// updates compute their gain from it ([`gated_update`]), and every reader either flushes
+/// first or asks for the corrected entry ([`Pending::entry`]).
 ///
 /// `G > 0` adds a block for updates over `G` states ([`gated_update_grouped`]): however many
 /// such scalars come in a row, they are held as one rank-`G` term.
@@ -258,22 +432,14 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
         for (v, &s) in inv_s.iter_mut().zip(&self.inv_s).take(self.len) {
             *v = s;
         }
-        let mut rest: &mut [T] = p;
-        for i in 0..N {
-            let Some((row, tail)) = core::mem::take(&mut rest).split_at_mut_checked(N - i) else {
-                return;
-            };
-            rest = tail;
-            // g_k = a_k[i] / s_k: row i of the update is sum_k g_k a_k[j], j >= i.
+        // g_k = a_k[i] / s_k: row i of the update is sum_k g_k a_k[j], j >= i.
+        subtract_from_triangle(p, terms, |i| {
             let mut g = [T::ZERO; D];
             for ((gk, ak), &sk) in g.iter_mut().zip(terms).zip(&inv_s) {
-                *gk = ak[i] * sk;
+                *gk = ak.get(i).copied().unwrap_or(T::ZERO) * sk;
             }
-            if g.iter().all(|&v| v == T::ZERO) {
-                continue;
-            }
-            subtract_terms(row, i, terms, &g);
-        }
+            g
+        });
     }
 
     /// `a_r <- a_r - sum_k a_k (h_r . a_k) / s_k` for each row: turns `a_r = P_stored h_r^T`
@@ -315,8 +481,13 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
                 };
             }
         }
-        for (ar, cr) in a.iter_mut().zip(&c) {
-            subtract_terms(ar, 0, terms, cr);
+        // Two rows at a time (a landmark's two components): each term value loaded once.
+        for (ap, cp) in a.chunks_mut(2).zip(c.chunks(2)) {
+            match (ap, cp) {
+                ([a0, a1], [c0, c1]) => subtract_terms_pair(a0, a1, 0, terms, c0, c1),
+                ([a0], [c0]) => subtract_terms(a0, 0, terms, c0),
+                _ => {}
+            }
         }
     }
 
@@ -348,11 +519,6 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
 
 /// `dst[j - from] -= sum_k w_k terms_k[j]` for `j` in `from..N`, `dst` being that run (a row
 /// of the packed triangle, or a whole vector).
-///
-/// The terms go in groups of [`TERM_GROUP`], one pass over `dst` per group (and one for the
-/// terms left when `D` is not a multiple of it): the loop over `j` is the vector loop on SIMD
-/// hosts (one lane per entry), and on a scalar FPU (Cortex-M) a group's values for one entry
-/// sit within a load's immediate offset of one pointer.
 #[inline]
 fn subtract_terms<T: Real, const N: usize, const D: usize>(
     dst: &mut [T],
@@ -360,54 +526,195 @@ fn subtract_terms<T: Real, const N: usize, const D: usize>(
     terms: &[[T; N]; D],
     w: &[T; D],
 ) {
-    let groups = terms.chunks_exact(TERM_GROUP);
-    let (rest, rest_w) = (groups.remainder(), w.chunks_exact(TERM_GROUP).remainder());
-    for (ts, ws) in groups.zip(w.chunks_exact(TERM_GROUP)) {
-        if let (Ok(ts), Ok(ws)) = (
-            <&[[T; N]; TERM_GROUP]>::try_from(ts),
-            <&[T; TERM_GROUP]>::try_from(ws),
-        ) {
-            subtract_group(dst, from, ts, ws);
+    run_passes(terms, &mut OneRow { dst, from, w });
+}
+
+/// [`subtract_terms`] on two runs at once, `upper` with weights `w_upper` and `lower` with
+/// `w_lower`, both over `j` in `from..N`: each term's value is loaded once for both (on a
+/// scalar FPU that is a load per two multiply-adds instead of one).
+#[inline]
+fn subtract_terms_pair<T: Real, const N: usize, const D: usize>(
+    upper: &mut [T],
+    lower: &mut [T],
+    from: usize,
+    terms: &[[T; N]; D],
+    w_upper: &[T; D],
+    w_lower: &[T; D],
+) {
+    let mut pass = TwoRows {
+        upper,
+        lower,
+        from,
+        w: [w_upper, w_lower],
+    };
+    run_passes(terms, &mut pass);
+}
+
+/// `P(i, j) -= sum_k weights(i)_k terms_k[j]` over the packed upper triangle (`j >= i`), two
+/// rows per pass (rows `i` and `i + 1` share their columns `j > i`, so each term value serves
+/// both); a row whose weights are all zero is skipped, nothing in it can change.
+fn subtract_from_triangle<T: Real, const N: usize, const D: usize>(
+    p: &mut [T],
+    terms: &[[T; N]; D],
+    weights: impl Fn(usize) -> [T; D],
+) {
+    let live = |g: &[T; D]| g.iter().any(|&v| v != T::ZERO);
+    let mut rest: &mut [T] = p;
+    let mut next = (N > 0).then(|| weights(0));
+    let mut i = 0;
+    while let Some(g) = next.take() {
+        let Some((row, tail)) = core::mem::take(&mut rest).split_at_mut_checked(N - i) else {
+            return;
+        };
+        rest = tail;
+        let below = (i + 1 < N).then(|| weights(i + 1));
+        match below {
+            Some(g1) if live(&g) && live(&g1) => {
+                let Some((row1, tail)) = core::mem::take(&mut rest).split_at_mut_checked(N - i - 1)
+                else {
+                    return;
+                };
+                rest = tail;
+                if let Some((diagonal, right)) = row.split_first_mut() {
+                    subtract_terms(core::slice::from_mut(diagonal), i, terms, &g);
+                    subtract_terms_pair(right, row1, i + 1, terms, &g, &g1);
+                }
+                i += 2;
+                next = (i < N).then(|| weights(i));
+            }
+            _ => {
+                if live(&g) {
+                    subtract_terms(row, i, terms, &g);
+                }
+                i += 1;
+                next = below;
+            }
         }
     }
-    match (rest.len(), rest_w.len()) {
-        (1, 1) => subtract_rest::<T, N, 1>(dst, from, rest, rest_w),
-        (2, 2) => subtract_rest::<T, N, 2>(dst, from, rest, rest_w),
-        (3, 3) => subtract_rest::<T, N, 3>(dst, from, rest, rest_w),
+}
+
+/// One pass of a term kernel over a group of `G` consecutive terms, the first being term
+/// `first` of all of them.
+trait TermPass<T, const N: usize> {
+    fn pass<const G: usize>(&mut self, terms: &[[T; N]; G], first: usize);
+}
+
+/// Runs `pass` over `terms` in groups of [`TERM_GROUP`] (and one group of the terms left when
+/// their number is not a multiple of it): the loop over entries inside a pass is the vector
+/// loop on SIMD hosts (one lane per entry), and on a scalar FPU (Cortex-M) a group's values
+/// for one entry sit within a load's immediate offset of one pointer.
+#[inline(always)]
+fn run_passes<T, const N: usize, P: TermPass<T, N>>(terms: &[[T; N]], pass: &mut P) {
+    const {
+        assert!(
+            TERM_GROUP <= 8,
+            "the match below takes remainders of up to 7 terms"
+        )
+    };
+    let groups = terms.chunks_exact(TERM_GROUP);
+    let rest = groups.remainder();
+    for (g, ts) in groups.enumerate() {
+        if let Ok(ts) = <&[[T; N]; TERM_GROUP]>::try_from(ts) {
+            pass.pass(ts, g * TERM_GROUP);
+        }
+    }
+    let first = terms.len() - rest.len();
+    match rest.len() {
+        1 => rest_pass::<T, N, 1, P>(rest, first, pass),
+        2 => rest_pass::<T, N, 2, P>(rest, first, pass),
+        3 => rest_pass::<T, N, 3, P>(rest, first, pass),
+        4 => rest_pass::<T, N, 4, P>(rest, first, pass),
+        5 => rest_pass::<T, N, 5, P>(rest, first, pass),
+        6 => rest_pass::<T, N, 6, P>(rest, first, pass),
+        7 => rest_pass::<T, N, 7, P>(rest, first, pass),
         _ => {}
     }
 }
 
-/// [`subtract_group`] over the `G` terms left after the full groups.
+/// The pass over the `G` terms left after the full groups.
 #[inline(always)]
-fn subtract_rest<T: Real, const N: usize, const G: usize>(
-    dst: &mut [T],
-    from: usize,
-    terms: &[[T; N]],
-    w: &[T],
+fn rest_pass<T, const N: usize, const G: usize, P: TermPass<T, N>>(
+    rest: &[[T; N]],
+    first: usize,
+    pass: &mut P,
 ) {
-    if let (Ok(ts), Ok(ws)) = (<&[[T; N]; G]>::try_from(terms), <&[T; G]>::try_from(w)) {
-        subtract_group(dst, from, ts, ws);
+    if let Ok(ts) = <&[[T; N]; G]>::try_from(rest) {
+        pass.pass(ts, first);
     }
 }
 
-/// Terms per pass of [`subtract_terms`].
+/// Terms per pass of [`run_passes`]. On a scalar FPU (32-bit ARM) eight rather than four
+/// halves the loads and stores of the entries a flush of 16 held terms makes (measured on the
+/// Cortex-M7: filter cycle 265,440 -> 261,457 instructions), while a group's values for one
+/// entry stay within a few immediate offsets of one pointer. On SIMD hosts the two-row pass
+/// then needs more vector registers than x86-64 has (16 weights and the sums): four.
+#[cfg(target_arch = "arm")]
+const TERM_GROUP: usize = 8;
+/// See the ARM value.
+#[cfg(not(target_arch = "arm"))]
 const TERM_GROUP: usize = 4;
 
-/// One pass of [`subtract_terms`] over `G` terms.
+/// The weights of terms `first..first + G` (zero when out of range, which the callers'
+/// constant sizes rule out).
 #[inline(always)]
-fn subtract_group<T: Real, const N: usize, const G: usize>(
-    dst: &mut [T],
+fn group_weights<T: Real, const G: usize>(w: &[T], first: usize) -> [T; G] {
+    w.get(first..)
+        .and_then(|w| w.first_chunk::<G>())
+        .copied()
+        .unwrap_or([T::ZERO; G])
+}
+
+/// The kernel of [`subtract_terms`].
+struct OneRow<'a, T> {
+    dst: &'a mut [T],
     from: usize,
-    terms: &[[T; N]; G],
-    w: &[T; G],
-) {
-    for (d, j) in dst.iter_mut().zip(from..N) {
-        let mut s = T::ZERO;
-        for (&wk, t) in w.iter().zip(terms) {
-            s += wk * t[j];
+    w: &'a [T],
+}
+
+impl<T: Real, const N: usize> TermPass<T, N> for OneRow<'_, T> {
+    #[inline(always)]
+    fn pass<const G: usize>(&mut self, terms: &[[T; N]; G], first: usize) {
+        let w: [T; G] = group_weights(self.w, first);
+        // Subtracted from the entry as it goes: one multiply-subtract per term, no separate
+        // sum to clear and subtract.
+        for (d, j) in self.dst.iter_mut().zip(self.from..N) {
+            // `j < N` already; said again for the bounds checks below, which LLVM does not
+            // always drop on its own (a surviving one fails the no-panic link proof).
+            let j = j.min(N - 1);
+            let mut s = *d;
+            for (&wk, t) in w.iter().zip(terms) {
+                s -= wk * t[j];
+            }
+            *d = s;
         }
-        *d -= s;
+    }
+}
+
+/// The kernel of [`subtract_terms_pair`].
+struct TwoRows<'a, T> {
+    upper: &'a mut [T],
+    lower: &'a mut [T],
+    from: usize,
+    w: [&'a [T]; 2],
+}
+
+impl<T: Real, const N: usize> TermPass<T, N> for TwoRows<'_, T> {
+    #[inline(always)]
+    fn pass<const G: usize>(&mut self, terms: &[[T; N]; G], first: usize) {
+        let wu: [T; G] = group_weights(self.w[0], first);
+        let wl: [T; G] = group_weights(self.w[1], first);
+        let entries = self.upper.iter_mut().zip(self.lower.iter_mut());
+        for ((u, l), j) in entries.zip(self.from..N) {
+            let j = j.min(N - 1); // as in `OneRow`
+            let (mut su, mut sl) = (*u, *l);
+            for ((&a, &b), t) in wu.iter().zip(&wl).zip(terms) {
+                let v = t[j];
+                su -= a * v;
+                sl -= b * v;
+            }
+            *u = su;
+            *l = sl;
+        }
     }
 }
 
@@ -704,24 +1011,49 @@ impl<T: Real, const R: usize> Transition<'_, T, R> {
         // A = Phi_R P (R x N), from the old P, so that P can then be overwritten in place.
         let mut a = [[T::ZERO; N]; R];
         rows_times_covariance(&self.phi, p, &mut a);
-        // New P_ij = (A Phi^T)_ij: for j an identity row, that is A_ij itself (runs of such
-        // columns between the listed ones are copied); for j listed, j >= i, a dot product
-        // (j < i was written when row j was processed).
-        for (&i, ar) in self.rows.iter().zip(&a) {
+        // New P_ij = (A Phi^T)_ij. For j an identity row that is A_ij itself: the runs of such
+        // columns, the same for every listed row, are copied.
+        let mut gaps = [(0usize, 0usize); R];
+        let mut count = 0;
+        let mut from = 0usize;
+        for &l in self.rows {
+            let l = usize::from(l);
+            if from < l {
+                if let Some(gap) = gaps.get_mut(count) {
+                    *gap = (from, l);
+                    count += 1;
+                }
+            }
+            from = l + 1;
+        }
+        let gaps = gaps.get(..count).unwrap_or(&[]);
+        // A row of Phi with a single nonzero (a Gauss-Markov state's decay, say) needs no loop.
+        let single: [Option<(usize, T)>; R] =
+            core::array::from_fn(|k| match self.phi.get(k).map(|row| (row.cols, row.vals)) {
+                Some((&[c], &[v])) => Some((usize::from(c), v)),
+                _ => None,
+            });
+        for (listed, (&i, ar)) in self.rows.iter().zip(&a).enumerate() {
             let i = usize::from(i);
             let row_i = packed_index(N, i, i);
-            let mut from = 0usize;
-            for (&l, phi_l) in self.rows.iter().zip(&self.phi) {
-                let l = usize::from(l);
-                copy_run(p, ar, i, row_i, from, l);
-                if l >= i {
-                    if let Some(pil) = p.get_mut(row_i + (l - i)) {
-                        *pil = phi_l.dot(ar);
-                    }
-                }
-                from = l + 1;
+            for &(start, end) in gaps {
+                copy_run(p, ar, i, row_i, start, end);
             }
-            copy_run(p, ar, i, row_i, from, N);
+            if from < N {
+                copy_run(p, ar, i, row_i, from, N);
+            }
+            // For j = l listed, l >= i, a dot product (l < i was written with row l).
+            let listed_from = self.rows.iter().zip(&self.phi).zip(&single).skip(listed);
+            for ((&l, phi_l), single) in listed_from {
+                let value = match *single {
+                    Some((c, v)) => v * ar.get(c).copied().unwrap_or(T::ZERO),
+                    None => phi_l.dot(ar),
+                };
+                let at = usize::from(l).checked_sub(i).map(|d| row_i + d);
+                if let Some(pil) = at.and_then(|at| p.get_mut(at)) {
+                    *pil = value;
+                }
+            }
         }
     }
 }
@@ -937,6 +1269,71 @@ mod tests {
             }
         }
         assert_eq!(k, packed_len(N));
+    }
+
+    /// Both forms of `rows_times_covariance` (each target runs one) against the dense product,
+    /// on a matrix with more used columns than one batch unpacks: runs cut by gaps and by batch
+    /// ends, two rows with the same columns (the paired kernel), rows equal in one batch only,
+    /// a single column, an empty row, a row whose columns all lie in a later batch.
+    #[test]
+    fn rows_times_covariance_equals_the_dense_product() {
+        const M: usize = 21;
+        let dense = |i: usize, j: usize| {
+            let (a, b) = (i.min(j) as f64, i.max(j) as f64);
+            1.0 + 0.37 * a - 0.11 * b + 0.013 * a * b
+        };
+        let mut p = vec![0.0; packed_len(M)];
+        for i in 0..M {
+            for j in i..M {
+                p[packed_index(M, i, j)] = dense(i, j);
+            }
+        }
+        let cols: [&[u16]; 8] = [
+            &[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10],
+            &[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10],
+            &[3, 5, 6, 7, 12, 20],
+            &[19],
+            &[],
+            &[9, 10, 11, 14, 15, 16, 17, 18, 19, 20],
+            &[0, 1, 2, 3, 12],
+            &[0, 1, 2, 3, 14],
+        ];
+        let vals: Vec<Vec<f64>> = cols
+            .iter()
+            .enumerate()
+            .map(|(r, c)| {
+                (0..c.len())
+                    .map(|k| 0.5 + r as f64 - 0.25 * k as f64)
+                    .collect()
+            })
+            .collect();
+        let rows: [SparseRow<'_, f64>; 8] = core::array::from_fn(|r| SparseRow {
+            cols: cols[r],
+            vals: &vals[r],
+        });
+        type Form = for<'a> fn(&[SparseRow<'a, f64>; 8], &[f64], &mut [[f64; M]; 8]);
+        let forms: [(&str, Form); 2] = [
+            ("columns_in_runs", columns_in_runs),
+            ("column_by_column", column_by_column),
+        ];
+        for (form, f) in forms {
+            let mut out = [[0.0; M]; 8];
+            f(&rows, &p, &mut out);
+            for (r, row) in rows.iter().enumerate() {
+                for (j, &got) in out[r].iter().enumerate() {
+                    let want: f64 = row
+                        .cols
+                        .iter()
+                        .zip(row.vals)
+                        .map(|(&c, &v)| v * dense(usize::from(c), j))
+                        .sum();
+                    assert!(
+                        (got - want).abs() < 1e-12 * (1.0 + want.abs()),
+                        "{form}: row {r}, column {j}: {got} vs {want}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -20,8 +20,8 @@
 //! strong update applies it at once, as it does them.
 
 use super::{
-    all_finite, gate_then_sequence, gated_update, rows_times_covariance, state_change_along,
-    subtract_terms, Pending, ScalarMeasurement, SparseRow,
+    all_finite, gate_then_sequence, gated_update, state_change_along, subtract_from_triangle,
+    subtract_terms, unpack_column, Pending, ScalarMeasurement, SparseRow,
 };
 use crate::filter::{FilterError, Outcome};
 use crate::math::Real;
@@ -100,18 +100,13 @@ impl<T: Real, const N: usize, const G: usize> Group<T, N, G> {
         if !self.open {
             return;
         }
-        let mut rest: &mut [T] = p;
-        for i in 0..N {
-            let Some((row, tail)) = core::mem::take(&mut rest).split_at_mut_checked(N - i) else {
-                return;
-            };
-            rest = tail;
+        subtract_from_triangle(p, &self.c, |i| {
             let ci = self
                 .c
                 .each_ref()
                 .map(|ca| ca.get(i).copied().unwrap_or(T::ZERO));
-            subtract_columns(row, i, &self.c, &mat_vec(&self.w, &ci));
-        }
+            mat_vec(&self.w, &ci)
+        });
     }
 
     /// How many rank-one terms the block is, when it is at most `G` of them (then
@@ -212,8 +207,8 @@ fn in_basis<T: Real, const D: usize, const G: usize>(
 
 impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G> {
     /// Columns `basis` of the covariance (with the held terms; the block must be closed),
-    /// one at a time through the one-row kernels the scalar updates use anyway (`map` over
-    /// the `u16` indices: nothing large is copied).
+    /// each unpacked from the stored P and corrected by the held terms (`map` over the `u16`
+    /// indices: nothing large is copied).
     fn columns(&self, p: &[T], basis: &[u16; G]) -> [[T; N]; G] {
         let one = [T::ONE];
         basis.map(|b| {
@@ -226,7 +221,9 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
                 r: T::ZERO,
             }];
             let mut column = [[T::ZERO; N]; 1];
-            rows_times_covariance(&[unit[0].h], p, &mut column);
+            if let Some(stored) = column.first_mut() {
+                unpack_column(p, usize::from(b[0]), stored);
+            }
             self.correct(&unit, &mut column);
             let [column] = column;
             column
