@@ -169,12 +169,11 @@ fn columns_in_runs<T: Real, const N: usize, const R: usize>(
                 let at_next = cursor.get(r + 1).copied().unwrap_or(0);
                 let end_next = batch_end(next.cols, at_next, last);
                 (next.cols.get(at_next..end_next) == row.cols.get(at..end))
-                    .then(|| next.vals.get(at_next..end_next))
-                    .flatten()
+                    .then(|| next.vals.get(at_next..).unwrap_or(&[]))
             });
-            let (Some(cols), Some(vals)) = (row.cols.get(at..end), row.vals.get(at..end)) else {
-                break;
-            };
+            // A value missing from a malformed row reads as zero, like an index out of range.
+            let cols = row.cols.get(at..end).unwrap_or(&[]);
+            let vals = row.vals.get(at..).unwrap_or(&[]);
             let Some((o, below)) = out.get_mut(r..).and_then(|o| o.split_first_mut()) else {
                 break;
             };
@@ -188,10 +187,10 @@ fn columns_in_runs<T: Real, const N: usize, const R: usize>(
                     run += 1;
                 }
                 let columns = block.get(first..first + run).unwrap_or(&[]);
-                let weights = vals.get(k..k + run).unwrap_or(&[]);
+                let weights = vals.get(k..).unwrap_or(&[]);
                 match (pair, below.first_mut()) {
                     (Some(vals_next), Some(o_next)) => {
-                        let weights_next = vals_next.get(k..k + run).unwrap_or(&[]);
+                        let weights_next = vals_next.get(k..).unwrap_or(&[]);
                         add_columns_pair(o, o_next, columns, weights, weights_next);
                     }
                     _ => add_columns(o, columns, weights),
@@ -240,7 +239,8 @@ fn batch_end(cols: &[u16], at: usize, last: usize) -> usize {
         .unwrap_or(rest.len())
 }
 
-/// `out += sum_k w_k columns_k` (at most [`COLUMN_BATCH`] columns).
+/// `out += sum_k w_k columns_k` (at most [`COLUMN_BATCH`] columns; weights past the columns
+/// are ignored, missing ones read as zero).
 #[inline]
 fn add_columns<T: Real, const N: usize>(out: &mut [T; N], columns: &[[T; N]], w: &[T]) {
     let negated = negated_weights(w);
@@ -1332,6 +1332,26 @@ mod tests {
                         "{form}: row {r}, column {j}: {got} vs {want}"
                     );
                 }
+            }
+        }
+        // A malformed row (values missing) takes its missing values as zero and leaves the
+        // rows after it whole.
+        let short = [
+            SparseRow {
+                cols: &[1, 2, 3][..],
+                vals: &[2.0][..],
+            },
+            SparseRow {
+                cols: &[4, 9][..],
+                vals: &[1.0, -1.0][..],
+            },
+        ];
+        let mut out = [[0.0; M]; 2];
+        columns_in_runs(&short, &p, &mut out);
+        for (j, (&got0, &got1)) in out[0].iter().zip(&out[1]).enumerate() {
+            let want = [2.0 * dense(1, j), dense(4, j) - dense(9, j)];
+            for (r, (got, want)) in [got0, got1].into_iter().zip(want).enumerate() {
+                assert!((got - want).abs() < 1e-12, "short rows: {r}, {j}");
             }
         }
     }
