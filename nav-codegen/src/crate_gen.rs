@@ -163,6 +163,11 @@ struct Gen<'a> {
     compact: Option<&'a nav_synth::compact::Compact>,
     /// Compact form: covariance downdates held before one pass applies them.
     held_downdates: usize,
+    /// Compact form: the predict's `Phi P Phi^T` written out with Phi's nonzeros as literals
+    /// (targets with an FPU), instead of `nav_runtime::packed::Transition`'s loops over sparse
+    /// rows (soft float, where each operation is a call and flash is scarce: the written-out
+    /// form is some 30 KiB larger there).
+    literal_transition: bool,
     /// Compact form: the states the measurements outside landmark slots depend on, when
     /// they are few enough to group those updates (`nav_runtime::packed::gated_update_grouped`);
     /// empty otherwise.
@@ -285,6 +290,7 @@ pub fn filter_source(
         init_structs,
         compact,
         held_downdates: target.held_downdates.max(1),
+        literal_transition: target.fpu != nav_model::target::Fpu::None,
         grouped_states: compact
             .map(|c| grouped_states(model, c, target.held_downdates.max(1)))
             .unwrap_or_default(),

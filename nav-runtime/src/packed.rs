@@ -79,10 +79,66 @@ fn rows_times_covariance<T: Real, const N: usize, const R: usize>(
     p: &[T],
     out: &mut [[T; N]; R],
 ) {
-    if cfg!(target_arch = "arm") {
+    if shared_columns(rows).is_some() {
+        shared_columns_at_once(rows, p, out);
+    } else if cfg!(target_arch = "arm") {
         columns_in_runs(rows, p, out);
     } else {
         column_by_column(rows, p, out);
+    }
+}
+
+/// The columns every row uses, when they are the same for all rows and at most
+/// [`TERM_GROUP`] of them (a landmark's two image coordinates over its 8 states, say).
+fn shared_columns<'a, T, const R: usize>(rows: &[SparseRow<'a, T>; R]) -> Option<&'a [u16]> {
+    let (first, rest) = rows.split_first()?;
+    let cols = first.cols;
+    (!cols.is_empty() && cols.len() <= TERM_GROUP && rest.iter().all(|row| row.cols == cols))
+        .then_some(cols)
+}
+
+/// [`rows_times_covariance`] for rows that share their columns ([`shared_columns`]): those
+/// columns unpacked once into one block, and each pair of rows one pass over it (no batches,
+/// no runs to find).
+#[inline(never)]
+fn shared_columns_at_once<T: Real, const N: usize, const R: usize>(
+    rows: &[SparseRow<'_, T>; R],
+    p: &[T],
+    out: &mut [[T; N]; R],
+) {
+    let Some(cols) = shared_columns(rows) else {
+        return;
+    };
+    let mut block = [[T::ZERO; N]; TERM_GROUP];
+    for (column, &c) in block.iter_mut().zip(cols) {
+        unpack_column(p, usize::from(c), column);
+    }
+    // Columns past `cols` are zero and weighted zero (`negated_weights` pads).
+    for (o, r) in out.chunks_mut(2).zip(rows.chunks(2)) {
+        match (o, r) {
+            ([o0, o1], [r0, r1]) => {
+                let (w0, w1) = (negated_weights(r0.vals), negated_weights(r1.vals));
+                let mut pass = TwoRows {
+                    upper: o0,
+                    lower: o1,
+                    from: 0,
+                    w: [&w0, &w1],
+                };
+                run_passes(&block, &mut pass);
+            }
+            ([o0], [r0]) => {
+                let w0 = negated_weights(r0.vals);
+                run_passes(
+                    &block,
+                    &mut OneRow {
+                        dst: o0,
+                        from: 0,
+                        w: &w0,
+                    },
+                );
+            }
+            _ => {}
+        }
     }
 }
 
@@ -1354,6 +1410,64 @@ mod tests {
                 assert!((got - want).abs() < 1e-12, "short rows: {r}, {j}");
             }
         }
+    }
+
+    /// Rows that share their columns (a measurement's components) take one unpacked block:
+    /// a pair and a single row, against the dense product; rows that differ do not qualify.
+    #[test]
+    fn shared_columns_equal_the_dense_product() {
+        const M: usize = 13;
+        let dense = |i: usize, j: usize| {
+            let (a, b) = (i.min(j) as f64, i.max(j) as f64);
+            2.0 + 0.21 * a - 0.07 * b + 0.011 * a * b
+        };
+        let mut p = vec![0.0; packed_len(M)];
+        for i in 0..M {
+            for j in i..M {
+                p[packed_index(M, i, j)] = dense(i, j);
+            }
+        }
+        let cols: &[u16] = &[0, 5, 11, 12];
+        let cols = &cols[..TERM_GROUP.min(cols.len())];
+        let vals = [
+            [1.5, -0.5, 2.0, 0.25],
+            [0.75, 1.0, -1.25, 3.0],
+            [-2.0, 0.5, 0.5, 1.0],
+        ];
+        let rows: [SparseRow<'_, f64>; 3] = core::array::from_fn(|r| SparseRow {
+            cols,
+            vals: &vals[r][..cols.len()],
+        });
+        assert_eq!(shared_columns(&rows), Some(cols));
+        let mut out = [[0.0; M]; 3];
+        shared_columns_at_once(&rows, &p, &mut out);
+        for (r, row) in rows.iter().enumerate() {
+            for (j, &got) in out[r].iter().enumerate() {
+                let want: f64 = row
+                    .cols
+                    .iter()
+                    .zip(row.vals)
+                    .map(|(&c, &v)| v * dense(usize::from(c), j))
+                    .sum();
+                assert!(
+                    (got - want).abs() < 1e-12 * (1.0 + want.abs()),
+                    "row {r}, column {j}: {got} vs {want}"
+                );
+            }
+        }
+        let other = [
+            rows[0],
+            SparseRow {
+                cols: &[1, 2][..],
+                vals: &[1.0, 1.0][..],
+            },
+        ];
+        assert_eq!(shared_columns(&other), None);
+        let none: [SparseRow<'_, f64>; 1] = [SparseRow {
+            cols: &[][..],
+            vals: &[][..],
+        }];
+        assert_eq!(shared_columns(&none), None);
     }
 
     #[test]

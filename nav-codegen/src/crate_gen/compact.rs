@@ -44,6 +44,151 @@ impl Rolled {
     }
 }
 
+/// Packed index of `(i, j)` of an `n x n` symmetric matrix (full upper triangle, row by row),
+/// as `nav_runtime::packed::packed_index`.
+fn packed_index(n: usize, i: usize, j: usize) -> usize {
+    let (i, j) = (i.min(j), i.max(j));
+    i * (2 * n + 1 - i) / 2 + (j - i)
+}
+
+/// `x <- Phi x` and `P <- Phi P Phi^T` over the packed P of `n` states, with Phi the identity
+/// except rows `cp.rows` (values `phi_<row>[k]` for the row's `k`-th nonzero column).
+///
+/// Every row and nonzero column of Phi lies below `b` (the dynamic states; the rest, landmark
+/// slots say, are constant), so:
+/// - the dynamic rows' columns `b..n` (rows of the packed triangle, one column index apart)
+///   become `Phi` times themselves, column by column, in place;
+/// - the dynamic block `P[..b][..b]` becomes `A Phi^T` with `A = Phi P`, from a dense copy of it;
+/// - everything else is unchanged.
+fn transition_code(cp: &nav_synth::compact::CompactPredict, n: usize) -> TokenStream {
+    let b = cp
+        .rows
+        .iter()
+        .zip(&cp.cols)
+        .map(|(&i, cols)| cols.iter().copied().chain([i]).max().unwrap_or(i) + 1)
+        .max()
+        .unwrap_or(0);
+    let bl = lit(b);
+    let phi = |i: usize| ident(&format!("phi_{i}"));
+    // sum_k phi_i[k] * v(c_k)
+    let sum = |i: usize, cols: &[usize], v: &dyn Fn(usize) -> TokenStream| {
+        let f = phi(i);
+        let terms = cols.iter().enumerate().map(|(k, &c)| {
+            let (k, v) = (lit(k), v(c));
+            quote!(#f[#k] * #v)
+        });
+        quote!(#(#terms)+*)
+    };
+    let listed: Vec<(usize, &[usize])> = cp
+        .rows
+        .iter()
+        .zip(&cp.cols)
+        .map(|(&i, c)| (i, c.as_slice()))
+        .collect();
+    // State: every new value from the old x.
+    let x_new = listed.iter().map(|&(i, cols)| {
+        let v = ident(&format!("x_{i}"));
+        let s = sum(i, cols, &|c| {
+            let c = lit(c);
+            quote!(self.x[#c])
+        });
+        quote!(let #v = #s;)
+    });
+    let x_set = listed.iter().map(|&(i, _)| {
+        let (v, il) = (ident(&format!("x_{i}")), lit(i));
+        quote!(self.x[#il] = #v;)
+    });
+    // Dense copy of the dynamic block.
+    let dense_rows = (0..b).map(|i| {
+        let row = (0..b).map(|j| lit(packed_index(n, i, j)));
+        quote!([#(p[#row]),*])
+    });
+    // Columns b..n of the dynamic rows: (k, j) sits at (index of (k, 0)... ) offset k + j.
+    let offset = |k: usize| packed_index(n, k, k) - k;
+    let at_j = |k: usize| match offset(k) {
+        0 => quote!(j),
+        o => {
+            let o = lit(o);
+            quote!(#o + j)
+        }
+    };
+    let column = (0..b).map(|k| {
+        let at = at_j(k);
+        quote!(p[#at])
+    });
+    let cross = listed.iter().map(|&(i, cols)| {
+        let at = at_j(i);
+        let s = sum(i, cols, &|c| {
+            let c = lit(c);
+            quote!(c[#c])
+        });
+        quote!(p[#at] = #s;)
+    });
+    // A^T, column j of A = Phi P per entry: at[j][i] = A(i, j).
+    let a_column = (0..b).map(|i| match listed.iter().find(|&&(r, _)| r == i) {
+        Some(&(_, cols)) => sum(i, cols, &|c| {
+            let c = lit(c);
+            quote!(d[#c][j])
+        }),
+        None => {
+            let il = lit(i);
+            quote!(d[#il][j])
+        }
+    });
+    // New (i, l), i <= l < b: (A Phi^T)(i, l).
+    let block = (0..b).map(|l| {
+        let ll = lit(l);
+        let value = match listed.iter().find(|&&(r, _)| r == l) {
+            Some(&(_, cols)) => sum(l, cols, &|c| {
+                let c = lit(c);
+                quote!(at[#c][i])
+            }),
+            None => quote!(at[#ll][i]),
+        };
+        if l == 0 {
+            quote! {
+                if i == 0 {
+                    if let Some(e) = self.p.get_mut(row) {
+                        *e = #value;
+                    }
+                }
+            }
+        } else {
+            quote! {
+                if i <= #ll {
+                    if let Some(e) = self.p.get_mut(row + (#ll - i)) {
+                        *e = #value;
+                    }
+                }
+            }
+        }
+    });
+    let starts = (0..b).map(|i| lit(packed_index(n, i, i)));
+    let nl = lit(n);
+    let cross_loop = if b < n {
+        quote! {
+            for j in #bl..#nl {
+                let c = [#(#column),*];
+                #(#cross)*
+            }
+        }
+    } else {
+        TokenStream::new()
+    };
+    quote! {
+        #(#x_new)*
+        #(#x_set)*
+        let p = &mut self.p;
+        let d: [[Real; #bl]; #bl] = [#(#dense_rows),*];
+        #cross_loop
+        let at: [[Real; #bl]; #bl] = core::array::from_fn(|j| [#(#a_column),*]);
+        // row: the packed index of (i, i).
+        for (i, row) in [#(#starts),*].into_iter().enumerate() {
+            #(#block)*
+        }
+    }
+}
+
 /// The same arithmetic: instructions, constants, inputs and output sources (names aside).
 fn same_program(a: &Program, b: &Program) -> bool {
     a.constants == b.constants
@@ -432,7 +577,7 @@ impl Gen<'_> {
         let prologue = self.compact_prologue(&body);
         let statements = &body.statements;
         let mut lets = Vec::new();
-        let mut rows = Vec::new();
+        let mut phis = Vec::new();
         for (i, cols) in cp.rows.iter().zip(&cp.cols) {
             let vals = cols
                 .iter()
@@ -440,27 +585,64 @@ impl Gen<'_> {
                 .collect::<Result<Vec<_>, _>>()?;
             let v = ident(&format!("phi_{i}"));
             let len = lit(cols.len());
-            let col_list = cols.iter().map(|&l| lit(l));
             lets.push(quote!(let #v: [#real; #len] = [#(#vals),*];));
-            rows.push(quote!(packed::SparseRow { cols: &[#(#col_list),*], vals: &#v }));
+            phis.push(v);
         }
-        let row_list = cp.rows.iter().map(|&i| lit(i));
         let qd_vals = cp
             .qd
             .iter()
             .map(|(i, j)| Self::value(&values, "predict", &format!("qd.{i}_{j}")))
             .collect::<Result<Vec<_>, _>>()?;
-        let qd_entries = cp.qd.iter().map(|&(i, j)| {
-            let (i, j) = (lit(i), lit(j));
-            quote!((#i, #j))
-        });
         let nq = lit(cp.qd.len());
         let inputs_param = if body.holders.contains("inputs") {
             quote!(inputs: &Inputs)
         } else {
             quote!(_inputs: &Inputs)
         };
-        let doc = doc_text("Propagates the error state and the covariance over `dt` seconds (`0 < dt <= MAX_DT`): `x <- Phi x`, `P <- Phi P Phi^T + Qd`, with Phi and Qd from the model and the covariance algebra in `nav_runtime::packed`.");
+        let (doc, propagation) = if self.literal_transition {
+            let propagation = transition_code(cp, self.model.n_states());
+            let qd_adds = cp.qd.iter().enumerate().map(|(k, &(i, j))| {
+                let (at, k) = (lit(packed_index(self.model.n_states(), i, j)), lit(k));
+                quote!(self.p[#at] += qd[#k];)
+            });
+            let code = quote! {
+                if !([#(&#phis[..]),*].iter().all(|row| row.iter().all(|v| v.is_finite()))
+                    && qd.iter().all(|v| v.is_finite()))
+                {
+                    return Err(FilterError::Diverged);
+                }
+                self.pending.flush(&mut self.p);
+                #propagation
+                #(#qd_adds)*
+            };
+            ("Propagates the error state and the covariance over `dt` seconds (`0 < dt <= MAX_DT`): `x <- Phi x`, `P <- Phi P Phi^T + Qd`, with Phi and Qd from the model, after the held downdates are applied. Phi's nonzeros are written out: the loops run over the columns of P.", code)
+        } else {
+            let rows = cp
+                .rows
+                .iter()
+                .zip(&cp.cols)
+                .zip(&phis)
+                .map(|((_, cols), v)| {
+                    let col_list = cols.iter().map(|&l| lit(l));
+                    quote!(packed::SparseRow { cols: &[#(#col_list),*], vals: &#v })
+                });
+            let row_list = cp.rows.iter().map(|&i| lit(i));
+            let qd_entries = cp.qd.iter().map(|&(i, j)| {
+                let (i, j) = (lit(i), lit(j));
+                quote!((#i, #j))
+            });
+            let code = quote! {
+                let transition = packed::Transition { rows: &[#(#row_list),*], phi: [#(#rows),*] };
+                if !(transition.is_finite() && qd.iter().all(|v| v.is_finite())) {
+                    return Err(FilterError::Diverged);
+                }
+                transition.propagate_state(&mut self.x);
+                transition.propagate_covariance(&mut self.p, &mut self.pending);
+                packed::add_entries::<#real, N_STATES>(&mut self.p, &[#(#qd_entries),*], &qd);
+            };
+            ("Propagates the error state and the covariance over `dt` seconds (`0 < dt <= MAX_DT`): `x <- Phi x`, `P <- Phi P Phi^T + Qd`, with Phi and Qd from the model and the covariance algebra in `nav_runtime::packed`.", code)
+        };
+        let doc = doc_text(doc);
         out.methods.push(quote! {
             #[doc = #doc]
             pub fn predict(&mut self, #inputs_param, dt: #real) -> Result<(), FilterError> {
@@ -469,14 +651,8 @@ impl Gen<'_> {
                 #prologue
                 #(#statements)*
                 #(#lets)*
-                let transition = packed::Transition { rows: &[#(#row_list),*], phi: [#(#rows),*] };
                 let qd: [#real; #nq] = [#(#qd_vals),*];
-                if !(transition.is_finite() && qd.iter().all(|v| v.is_finite())) {
-                    return Err(FilterError::Diverged);
-                }
-                transition.propagate_state(&mut self.x);
-                transition.propagate_covariance(&mut self.p, &mut self.pending);
-                packed::add_entries::<#real, N_STATES>(&mut self.p, &[#(#qd_entries),*], &qd);
+                #propagation
                 Ok(())
             }
         });
