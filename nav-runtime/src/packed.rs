@@ -864,21 +864,51 @@ fn judge<T: Real, const D: usize>(
     Ok((variance, nis))
 }
 
-/// `h . (now - before)`: how much of a component's innovation the earlier components of the
-/// same update already explained.
-fn state_change_along<T: Real, const N: usize>(
-    h: &SparseRow<'_, T>,
-    now: &[T; N],
-    before: &[T; N],
-) -> T {
-    let mut d = T::ZERO;
-    for (&c, &v) in h.cols.iter().zip(h.vals) {
-        let c = usize::from(c);
-        if let (Some(&a), Some(&b)) = (now.get(c), before.get(c)) {
-            d += v * (a - b);
+/// The state step of `D` sequential scalar updates with gain vectors `gains` (`P_k h_k^T`,
+/// each from the covariance after the components before it) and `1 / s_k`:
+/// `x <- x + sum_k c_k g_k`, `c_k = (y_k - h_k . sum_{m<k} c_m g_m) / s_k` (component `k`'s
+/// innovation at the state the earlier ones left). `x` is written only when every new value
+/// is finite (`Err(Diverged)` otherwise, `x` untouched), in two passes over it instead of
+/// through a copy: no state vector is copied.
+fn step_state<T: Real, const N: usize, const D: usize>(
+    x: &mut [T; N],
+    rows: &[ScalarMeasurement<'_, T>; D],
+    innovation: &[T; D],
+    inv_s: &[T; D],
+    gains: &[[T; N]; D],
+) -> Result<(), FilterError> {
+    let mut scaled = [T::ZERO; D];
+    for k in 0..D {
+        let (Some(m), Some(&y), Some(&is)) = (rows.get(k), innovation.get(k), inv_s.get(k)) else {
+            break;
+        };
+        let mut moved = T::ZERO;
+        for (g, &c) in gains.iter().zip(&scaled).take(k) {
+            moved += m.h.dot(g) * c;
+        }
+        if let Some(c) = scaled.get_mut(k) {
+            *c = (y - moved) * is;
         }
     }
-    d
+    let new = |i: usize, xi: T| {
+        let mut v = xi;
+        for (g, &c) in gains.iter().zip(&scaled) {
+            v += g.get(i).copied().unwrap_or(T::ZERO) * c;
+        }
+        v
+    };
+    // v * 0 is zero for a finite v and NaN otherwise (no branch per entry).
+    let mut probe = T::ZERO;
+    for (i, &xi) in x.iter().enumerate() {
+        probe += new(i, xi) * T::ZERO;
+    }
+    if probe != T::ZERO {
+        return Err(FilterError::Diverged);
+    }
+    for (i, xi) in x.iter_mut().enumerate() {
+        *xi = new(i, *xi);
+    }
+    Ok(())
 }
 
 /// An update inside its gate: the prior variances and NIS, and each component's `1 / s_k`
@@ -1002,17 +1032,10 @@ pub fn gated_update<T: Real, const N: usize, const D: usize, const K: usize, con
             Err(rejected) => return Ok(rejected),
         };
     let inv_s = accepted.inv_s;
-    let mut x_new = *x;
-    for (k, m) in rows.iter().enumerate() {
-        // Innovation of component k at the current state.
-        let scaled = (innovation[k] - state_change_along(&m.h, &x_new, x)) * inv_s[k];
-        for (xi, &ai) in x_new.iter_mut().zip(a[k].iter()) {
-            *xi += ai * scaled;
-        }
-    }
-    if !(all_finite(&x_new) && a.iter().all(|ak| all_finite(ak))) {
+    if !a.iter().all(|ak| all_finite(ak)) {
         return Err(FilterError::Diverged);
     }
+    step_state(x, rows, &innovation, &inv_s, &a)?;
     pending.push(p, &a, &inv_s);
     // A strong update (one that shrinks its innovation variance by more than
     // 1 / STRONG_UPDATE) is applied at once: the held form subtracts every term from the P
@@ -1022,7 +1045,6 @@ pub fn gated_update<T: Real, const N: usize, const D: usize, const K: usize, con
     if accepted.any_strong(rows) {
         pending.flush(p);
     }
-    *x = x_new;
     Ok(accepted.outcome(innovation))
 }
 

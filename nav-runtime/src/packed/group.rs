@@ -20,7 +20,7 @@
 //! strong update applies it at once, as it does them.
 
 use super::{
-    all_finite, gate_then_sequence, gated_update, state_change_along, subtract_from_triangle,
+    all_finite, gate_then_sequence, gated_update, step_state, subtract_from_triangle,
     subtract_terms, unpack_column, Pending, ScalarMeasurement, SparseRow,
 };
 use crate::filter::{FilterError, Outcome};
@@ -292,17 +292,11 @@ pub fn gated_update_grouped<
         Err(rejected) => return Ok(rejected),
     };
     let inv_s = accepted.inv_s;
-    let mut x_new = *x;
-    for (k, m) in rows.iter().enumerate() {
-        let scaled = (innovation[k] - state_change_along(&m.h, &x_new, x)) * inv_s[k];
-        let gain = combine(c, &v[k]);
-        for (xi, &gi) in x_new.iter_mut().zip(&gain) {
-            *xi += gi * scaled;
-        }
-    }
-    if !(all_finite(&x_new) && v.iter().all(|vk| all_finite(vk))) {
+    if !v.iter().all(|vk| all_finite(vk)) {
         return Err(FilterError::Diverged);
     }
+    let gains = v.each_ref().map(|vk| combine(c, vk));
+    step_state(x, rows, &innovation, &inv_s, &gains)?;
     if let Some(c) = fresh {
         pending.close_group(p);
         pending.group.begin(basis, c);
@@ -317,7 +311,6 @@ pub fn gated_update_grouped<
     if accepted.any_strong(rows) || pending.group.count() >= K {
         pending.flush(p);
     }
-    *x = x_new;
     Ok(accepted.outcome(innovation))
 }
 
