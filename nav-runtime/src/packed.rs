@@ -5,7 +5,9 @@
 //! initialisation Jacobian) as generated straight-line code and leaves the covariance algebra,
 //! which is the same for every model, to these loops. That trades a little speed for a filter
 //! whose size grows with the number of distinct measurement kinds instead of with
-//! `n^2 x measurements`.
+//! `n^2 x measurements`. (On targets with an FPU the generated predict writes `Phi P Phi^T`
+//! out with Phi's nonzeros as literals and only flushes the held downdates through here;
+//! [`Transition`] is the predict of the soft-float targets, where flash is scarcer.)
 //!
 //! Layout: the full upper triangle of an `N x N` symmetric matrix, row by row, columns
 //! ascending (`N (N + 1) / 2` entries), as [`packed_index`] gives. Every function is panic-free:
@@ -113,30 +115,13 @@ fn shared_columns_at_once<T: Real, const N: usize, const R: usize>(
     for (column, &c) in block.iter_mut().zip(cols) {
         unpack_column(p, usize::from(c), column);
     }
-    // Columns past `cols` are zero and weighted zero (`negated_weights` pads).
+    // Only the columns unpacked (a soft-float target pays for every multiply, zero or not),
+    // through the kernels `columns_in_runs` uses (compiled once for both).
+    let block = block.get(..cols.len()).unwrap_or(&[]);
     for (o, r) in out.chunks_mut(2).zip(rows.chunks(2)) {
         match (o, r) {
-            ([o0, o1], [r0, r1]) => {
-                let (w0, w1) = (negated_weights(r0.vals), negated_weights(r1.vals));
-                let mut pass = TwoRows {
-                    upper: o0,
-                    lower: o1,
-                    from: 0,
-                    w: [&w0, &w1],
-                };
-                run_passes(&block, &mut pass);
-            }
-            ([o0], [r0]) => {
-                let w0 = negated_weights(r0.vals);
-                run_passes(
-                    &block,
-                    &mut OneRow {
-                        dst: o0,
-                        from: 0,
-                        w: &w0,
-                    },
-                );
-            }
+            ([o0, o1], [r0, r1]) => add_columns_pair(o0, o1, block, r0.vals, r1.vals),
+            ([o0], [r0]) => add_columns(o0, block, r0.vals),
             _ => {}
         }
     }
@@ -868,8 +853,7 @@ fn judge<T: Real, const D: usize>(
 /// each from the covariance after the components before it) and `1 / s_k`:
 /// `x <- x + sum_k c_k g_k`, `c_k = (y_k - h_k . sum_{m<k} c_m g_m) / s_k` (component `k`'s
 /// innovation at the state the earlier ones left). `x` is written only when every new value
-/// is finite (`Err(Diverged)` otherwise, `x` untouched), in two passes over it instead of
-/// through a copy: no state vector is copied.
+/// is finite (`Err(Diverged)` otherwise, `x` untouched).
 fn step_state<T: Real, const N: usize, const D: usize>(
     x: &mut [T; N],
     rows: &[ScalarMeasurement<'_, T>; D],
@@ -890,24 +874,19 @@ fn step_state<T: Real, const N: usize, const D: usize>(
             *c = (y - moved) * is;
         }
     }
-    let new = |i: usize, xi: T| {
-        let mut v = xi;
+    // Each new value computed once (a soft-float target pays per operation), into an array
+    // that starts as the new state rather than as a copy of the old one.
+    let new: [T; N] = core::array::from_fn(|i| {
+        let mut v = x.get(i).copied().unwrap_or(T::ZERO);
         for (g, &c) in gains.iter().zip(&scaled) {
             v += g.get(i).copied().unwrap_or(T::ZERO) * c;
         }
         v
-    };
-    // v * 0 is zero for a finite v and NaN otherwise (no branch per entry).
-    let mut probe = T::ZERO;
-    for (i, &xi) in x.iter().enumerate() {
-        probe += new(i, xi) * T::ZERO;
-    }
-    if probe != T::ZERO {
+    });
+    if !all_finite(&new) {
         return Err(FilterError::Diverged);
     }
-    for (i, xi) in x.iter_mut().enumerate() {
-        *xi = new(i, *xi);
-    }
+    *x = new;
     Ok(())
 }
 

@@ -1,7 +1,9 @@
 //! The compact form of the generated methods (target profiles with `unroll: Compact`): the
 //! model-specific arithmetic from nav-synth's compact programs stays straight-line, the
 //! covariance algebra is a call into `nav_runtime::packed`, and identical landmark slots share
-//! one function (the per-slot methods are one-line wrappers).
+//! one function (the per-slot methods are one-line wrappers). On targets with an FPU the
+//! predict's `Phi P Phi^T` is written out too (loops over the columns of P, Phi's nonzeros as
+//! literals: see `transition_code`), as no runtime loop over sparse rows matches it there.
 
 use std::collections::BTreeMap;
 
@@ -60,7 +62,11 @@ fn packed_index(n: usize, i: usize, j: usize) -> usize {
 ///   become `Phi` times themselves, column by column, in place;
 /// - the dynamic block `P[..b][..b]` becomes `A Phi^T` with `A = Phi P`, from a dense copy of it;
 /// - everything else is unchanged.
-fn transition_code(cp: &nav_synth::compact::CompactPredict, n: usize) -> TokenStream {
+fn transition_code(
+    cp: &nav_synth::compact::CompactPredict,
+    n: usize,
+    state: &dyn Fn(usize) -> TokenStream,
+) -> TokenStream {
     let b = cp
         .rows
         .iter()
@@ -89,13 +95,13 @@ fn transition_code(cp: &nav_synth::compact::CompactPredict, n: usize) -> TokenSt
     let x_new = listed.iter().map(|&(i, cols)| {
         let v = ident(&format!("x_{i}"));
         let s = sum(i, cols, &|c| {
-            let c = lit(c);
+            let c = state(c);
             quote!(self.x[#c])
         });
         quote!(let #v = #s;)
     });
     let x_set = listed.iter().map(|&(i, _)| {
-        let (v, il) = (ident(&format!("x_{i}")), lit(i));
+        let (v, il) = (ident(&format!("x_{i}")), state(i));
         quote!(self.x[#il] = #v;)
     });
     // Dense copy of the dynamic block.
@@ -175,6 +181,10 @@ fn transition_code(cp: &nav_synth::compact::CompactPredict, n: usize) -> TokenSt
     } else {
         TokenStream::new()
     };
+    if b == 0 {
+        // Phi is the identity: nothing moves.
+        return TokenStream::new();
+    }
     quote! {
         #(#x_new)*
         #(#x_set)*
@@ -600,7 +610,11 @@ impl Gen<'_> {
             quote!(_inputs: &Inputs)
         };
         let (doc, propagation) = if self.literal_transition {
-            let propagation = transition_code(cp, self.model.n_states());
+            let state = |i: usize| {
+                let c = ident(&upper(&self.model.states[i].name));
+                quote!(idx::#c)
+            };
+            let propagation = transition_code(cp, self.model.n_states(), &state);
             let qd_adds = cp.qd.iter().enumerate().map(|(k, &(i, j))| {
                 let (at, k) = (lit(packed_index(self.model.n_states(), i, j)), lit(k));
                 quote!(self.p[#at] += qd[#k];)
