@@ -1328,6 +1328,46 @@ mod tests {
         assert_eq!(k, packed_len(N));
     }
 
+    /// Entry `(i, j)` of a symmetric test matrix whose entries all differ.
+    fn test_matrix_entry(i: usize, j: usize) -> f64 {
+        let (a, b) = (i.min(j) as f64, i.max(j) as f64);
+        1.0 + 0.37 * a - 0.11 * b + 0.013 * a * b
+    }
+
+    /// [`test_matrix_entry`] packed, `m x m`.
+    fn packed_test_matrix(m: usize) -> Vec<f64> {
+        let mut p = vec![0.0; packed_len(m)];
+        for i in 0..m {
+            for j in i..m {
+                p[packed_index(m, i, j)] = test_matrix_entry(i, j);
+            }
+        }
+        p
+    }
+
+    /// `out_r == P h_r^T` for each row, with `dense(i, j)` the entries of P.
+    fn assert_dense_product<const M: usize, const R: usize>(
+        form: &str,
+        rows: &[SparseRow<'_, f64>; R],
+        out: &[[f64; M]; R],
+        dense: impl Fn(usize, usize) -> f64,
+    ) {
+        for (r, (row, got_row)) in rows.iter().zip(out).enumerate() {
+            for (j, &got) in got_row.iter().enumerate() {
+                let want: f64 = row
+                    .cols
+                    .iter()
+                    .zip(row.vals)
+                    .map(|(&c, &v)| v * dense(usize::from(c), j))
+                    .sum();
+                assert!(
+                    (got - want).abs() < 1e-12 * (1.0 + want.abs()),
+                    "{form}: row {r}, column {j}: {got} vs {want}"
+                );
+            }
+        }
+    }
+
     /// Both forms of `rows_times_covariance` (each target runs one) against the dense product,
     /// on a matrix with more used columns than one batch unpacks: runs cut by gaps and by batch
     /// ends, two rows with the same columns (the paired kernel), rows equal in one batch only,
@@ -1335,16 +1375,8 @@ mod tests {
     #[test]
     fn rows_times_covariance_equals_the_dense_product() {
         const M: usize = 21;
-        let dense = |i: usize, j: usize| {
-            let (a, b) = (i.min(j) as f64, i.max(j) as f64);
-            1.0 + 0.37 * a - 0.11 * b + 0.013 * a * b
-        };
-        let mut p = vec![0.0; packed_len(M)];
-        for i in 0..M {
-            for j in i..M {
-                p[packed_index(M, i, j)] = dense(i, j);
-            }
-        }
+        let p = packed_test_matrix(M);
+        let dense = test_matrix_entry;
         let cols: [&[u16]; 8] = [
             &[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10],
             &[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10],
@@ -1376,20 +1408,7 @@ mod tests {
         for (form, f) in forms {
             let mut out = [[0.0; M]; 8];
             f(&rows, &p, &mut out);
-            for (r, row) in rows.iter().enumerate() {
-                for (j, &got) in out[r].iter().enumerate() {
-                    let want: f64 = row
-                        .cols
-                        .iter()
-                        .zip(row.vals)
-                        .map(|(&c, &v)| v * dense(usize::from(c), j))
-                        .sum();
-                    assert!(
-                        (got - want).abs() < 1e-12 * (1.0 + want.abs()),
-                        "{form}: row {r}, column {j}: {got} vs {want}"
-                    );
-                }
-            }
+            assert_dense_product(form, &rows, &out, dense);
         }
         // A malformed row (values missing) takes its missing values as zero and leaves the
         // rows after it whole.
@@ -1418,16 +1437,8 @@ mod tests {
     #[test]
     fn shared_columns_equal_the_dense_product() {
         const M: usize = 13;
-        let dense = |i: usize, j: usize| {
-            let (a, b) = (i.min(j) as f64, i.max(j) as f64);
-            2.0 + 0.21 * a - 0.07 * b + 0.011 * a * b
-        };
-        let mut p = vec![0.0; packed_len(M)];
-        for i in 0..M {
-            for j in i..M {
-                p[packed_index(M, i, j)] = dense(i, j);
-            }
-        }
+        let p = packed_test_matrix(M);
+        let dense = test_matrix_entry;
         let cols: &[u16] = &[0, 5, 11, 12];
         let cols = &cols[..TERM_GROUP.min(cols.len())];
         let vals = [
@@ -1442,20 +1453,7 @@ mod tests {
         assert_eq!(shared_columns(&rows), Some(cols));
         let mut out = [[0.0; M]; 3];
         shared_columns_at_once(&rows, &p, &mut out);
-        for (r, row) in rows.iter().enumerate() {
-            for (j, &got) in out[r].iter().enumerate() {
-                let want: f64 = row
-                    .cols
-                    .iter()
-                    .zip(row.vals)
-                    .map(|(&c, &v)| v * dense(usize::from(c), j))
-                    .sum();
-                assert!(
-                    (got - want).abs() < 1e-12 * (1.0 + want.abs()),
-                    "row {r}, column {j}: {got} vs {want}"
-                );
-            }
-        }
+        assert_dense_product("shared_columns_at_once", &rows, &out, dense);
         let other = [
             rows[0],
             SparseRow {
