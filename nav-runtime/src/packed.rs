@@ -113,7 +113,10 @@ fn shared_columns_at_once<T: Real, const N: usize, const R: usize>(
     };
     let mut block = [[T::ZERO; N]; TERM_GROUP];
     for (column, &c) in block.iter_mut().zip(cols) {
-        unpack_column(p, usize::from(c), column);
+        // A column past the matrix reads as zero, as everywhere here.
+        if usize::from(c) < N {
+            unpack_column(p, usize::from(c), column);
+        }
     }
     // Only the columns unpacked (a soft-float target pays for every multiply, zero or not),
     // through the kernels `columns_in_runs` uses (compiled once for both).
@@ -1454,6 +1457,20 @@ mod tests {
         let mut out = [[0.0; M]; 3];
         shared_columns_at_once(&rows, &p, &mut out);
         assert_dense_product("shared_columns_at_once", &rows, &out, dense);
+        // A column past the matrix reads as zero.
+        let past: &[u16] = &[0, 5, 11, 40];
+        let past = &past[past.len() - TERM_GROUP.min(past.len())..];
+        let rows_past = [SparseRow {
+            cols: past,
+            vals: &vals[0][..past.len()],
+        }];
+        let mut out_past = [[0.0; M]; 1];
+        shared_columns_at_once(&rows_past, &p, &mut out_past);
+        let in_range = [SparseRow {
+            cols: &past[..past.len() - 1],
+            vals: &vals[0][..past.len() - 1],
+        }];
+        assert_dense_product("a column past the matrix", &in_range, &out_past, dense);
         let other = [
             rows[0],
             SparseRow {

@@ -109,7 +109,7 @@ fn transition_code(
         let row = (0..b).map(|j| lit(packed_index(n, i, j)));
         quote!([#(p[#row]),*])
     });
-    // Columns b..n of the dynamic rows: (k, j) sits at (index of (k, 0)... ) offset k + j.
+    // Columns b..n of the dynamic rows: (k, j), k < b <= j, is packed entry offset(k) + j.
     let offset = |k: usize| packed_index(n, k, k) - k;
     let at_j = |k: usize| match offset(k) {
         0 => quote!(j),
@@ -619,10 +619,13 @@ impl Gen<'_> {
                 let (at, k) = (lit(packed_index(self.model.n_states(), i, j)), lit(k));
                 quote!(self.p[#at] += qd[#k];)
             });
+            let phi_finite = if phis.is_empty() {
+                quote!(true)
+            } else {
+                quote!([#(&#phis[..]),*].iter().all(|row| row.iter().all(|v| v.is_finite())))
+            };
             let code = quote! {
-                if !([#(&#phis[..]),*].iter().all(|row| row.iter().all(|v| v.is_finite()))
-                    && qd.iter().all(|v| v.is_finite()))
-                {
+                if !(#phi_finite && qd.iter().all(|v| v.is_finite())) {
                     return Err(FilterError::Diverged);
                 }
                 self.pending.flush(&mut self.p);
