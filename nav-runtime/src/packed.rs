@@ -65,7 +65,9 @@ impl<T: Real> SparseRow<'_, T> {
 /// `out_r += P h_r^T` for each sparse row `h_r` (the callers pass zeros): sums of the columns of
 /// P their nonzeros pick.
 ///
-/// The columns the rows use are unpacked [`COLUMN_BATCH`] at a time, ascending, into one
+/// Rows that all use the same few columns (a measurement's components) take
+/// [`shared_columns_at_once`]: those columns unpacked once, one pass per pair of rows.
+/// Otherwise the columns the rows use are unpacked [`COLUMN_BATCH`] at a time, ascending, into one
 /// contiguous block (column `c` of the symmetric P is, above the diagonal, the entries
 /// `(j, c)`, `j < c`, of the rows above, stride shrinking by one per row, and from the diagonal
 /// down packed row `c` itself, copied as one run). Each row then adds its nonzeros' columns in
@@ -73,16 +75,16 @@ impl<T: Real> SparseRow<'_, T> {
 /// output: on a scalar FPU a column value is one load and one multiply-add, and the output is
 /// loaded and stored once per pass instead of once per column. Two consecutive rows with the
 /// same columns in a batch (a measurement's components, the rows of Phi over the same
-/// states) share each load. Nothing is computed for a column a row does not use. Not inlined:
-/// its callers are many and its loops dwarf a call.
+/// states) share each load. Nothing is computed for a column a row does not use. This
+/// dispatcher is inlined; the forms it picks are not (their loops dwarf a call).
 #[inline(always)]
 fn rows_times_covariance<T: Real, const N: usize, const R: usize>(
     rows: &[SparseRow<'_, T>; R],
     p: &[T],
     out: &mut [[T; N]; R],
 ) {
-    if shared_columns(rows).is_some() {
-        shared_columns_at_once(rows, p, out);
+    if let Some(cols) = shared_columns(rows) {
+        shared_columns_at_once(cols, rows, p, out);
     } else if cfg!(target_arch = "arm") {
         columns_in_runs(rows, p, out);
     } else {
@@ -99,18 +101,16 @@ fn shared_columns<'a, T, const R: usize>(rows: &[SparseRow<'a, T>; R]) -> Option
         .then_some(cols)
 }
 
-/// [`rows_times_covariance`] for rows that share their columns ([`shared_columns`]): those
-/// columns unpacked once into one block, and each pair of rows one pass over it (no batches,
-/// no runs to find).
+/// [`rows_times_covariance`] for rows that share their columns `cols` ([`shared_columns`]):
+/// those columns unpacked once into one block, and each pair of rows one pass over it (no
+/// batches, no runs to find). Columns past [`TERM_GROUP`] are not read.
 #[inline(never)]
 fn shared_columns_at_once<T: Real, const N: usize, const R: usize>(
+    cols: &[u16],
     rows: &[SparseRow<'_, T>; R],
     p: &[T],
     out: &mut [[T; N]; R],
 ) {
-    let Some(cols) = shared_columns(rows) else {
-        return;
-    };
     let mut block = [[T::ZERO; N]; TERM_GROUP];
     for (column, &c) in block.iter_mut().zip(cols) {
         // A column past the matrix reads as zero, as everywhere here.
@@ -1455,7 +1455,7 @@ mod tests {
         });
         assert_eq!(shared_columns(&rows), Some(cols));
         let mut out = [[0.0; M]; 3];
-        shared_columns_at_once(&rows, &p, &mut out);
+        shared_columns_at_once(cols, &rows, &p, &mut out);
         assert_dense_product("shared_columns_at_once", &rows, &out, dense);
         // A column past the matrix reads as zero.
         let past: &[u16] = &[0, 5, 11, 40];
@@ -1465,7 +1465,7 @@ mod tests {
             vals: &vals[0][..past.len()],
         }];
         let mut out_past = [[0.0; M]; 1];
-        shared_columns_at_once(&rows_past, &p, &mut out_past);
+        shared_columns_at_once(past, &rows_past, &p, &mut out_past);
         let in_range = [SparseRow {
             cols: &past[..past.len() - 1],
             vals: &vals[0][..past.len() - 1],

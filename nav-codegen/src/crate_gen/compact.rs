@@ -15,6 +15,7 @@ use quote::quote;
 
 use super::Gen;
 use crate::emit::{emit, EmittedBody};
+use crate::layout::CovLayout;
 use crate::names::{doc_text, ident, lit, upper};
 use crate::CodegenError;
 
@@ -46,13 +47,6 @@ impl Rolled {
     }
 }
 
-/// Packed index of `(i, j)` of an `n x n` symmetric matrix (full upper triangle, row by row),
-/// as `nav_runtime::packed::packed_index`.
-fn packed_index(n: usize, i: usize, j: usize) -> usize {
-    let (i, j) = (i.min(j), i.max(j));
-    i * (2 * n + 1 - i) / 2 + (j - i)
-}
-
 /// `x <- Phi x` and `P <- Phi P Phi^T` over the packed P of `n` states, with Phi the identity
 /// except rows `cp.rows` (values `phi_<row>[k]` for the row's `k`-th nonzero column).
 ///
@@ -64,9 +58,11 @@ fn packed_index(n: usize, i: usize, j: usize) -> usize {
 /// - everything else is unchanged.
 fn transition_code(
     cp: &nav_synth::compact::CompactPredict,
-    n: usize,
+    layout: &CovLayout,
     state: &dyn Fn(usize) -> TokenStream,
-) -> TokenStream {
+) -> Result<TokenStream, CodegenError> {
+    let n = layout.n();
+    let packed_index = |i: usize, j: usize| packed_at(layout, i, j);
     let b = cp
         .rows
         .iter()
@@ -105,13 +101,19 @@ fn transition_code(
         quote!(self.x[#il] = #v;)
     });
     // Dense copy of the dynamic block.
-    let dense_rows = (0..b).map(|i| {
-        let row = (0..b).map(|j| lit(packed_index(n, i, j)));
-        quote!([#(p[#row]),*])
-    });
+    let dense_rows = (0..b)
+        .map(|i| {
+            let row = (0..b)
+                .map(|j| packed_index(i, j).map(lit))
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok(quote!([#(p[#row]),*]))
+        })
+        .collect::<Result<Vec<_>, CodegenError>>()?;
     // Columns b..n of the dynamic rows: (k, j), k < b <= j, is packed entry offset(k) + j.
-    let offset = |k: usize| packed_index(n, k, k) - k;
-    let at_j = |k: usize| match offset(k) {
+    let offsets = (0..b)
+        .map(|k| packed_index(k, k).map(|d| d - k))
+        .collect::<Result<Vec<_>, _>>()?;
+    let at_j = |k: usize| match offsets.get(k).copied().unwrap_or(0) {
         0 => quote!(j),
         o => {
             let o = lit(o);
@@ -169,7 +171,9 @@ fn transition_code(
             }
         }
     });
-    let starts = (0..b).map(|i| lit(packed_index(n, i, i)));
+    let starts = (0..b)
+        .map(|i| packed_index(i, i).map(lit))
+        .collect::<Result<Vec<_>, _>>()?;
     let nl = lit(n);
     let cross_loop = if b < n {
         quote! {
@@ -183,9 +187,9 @@ fn transition_code(
     };
     if b == 0 {
         // Phi is the identity: nothing moves.
-        return TokenStream::new();
+        return Ok(TokenStream::new());
     }
-    quote! {
+    Ok(quote! {
         #(#x_new)*
         #(#x_set)*
         let p = &mut self.p;
@@ -196,7 +200,15 @@ fn transition_code(
         for (i, row) in [#(#starts),*].into_iter().enumerate() {
             #(#block)*
         }
-    }
+    })
+}
+
+/// Packed index of `(i, j)` in `layout` (the compact form's full triangle, so every entry is
+/// there; an error otherwise, not a wrong index).
+fn packed_at(layout: &CovLayout, i: usize, j: usize) -> Result<usize, CodegenError> {
+    layout.index(i, j).ok_or_else(|| CodegenError::Internal {
+        message: format!("the compact form's covariance layout has no entry ({i}, {j})"),
+    })
 }
 
 /// The same arithmetic: instructions, constants, inputs and output sources (names aside).
@@ -614,11 +626,16 @@ impl Gen<'_> {
                 let c = ident(&upper(&self.model.states[i].name));
                 quote!(idx::#c)
             };
-            let propagation = transition_code(cp, self.model.n_states(), &state);
-            let qd_adds = cp.qd.iter().enumerate().map(|(k, &(i, j))| {
-                let (at, k) = (lit(packed_index(self.model.n_states(), i, j)), lit(k));
-                quote!(self.p[#at] += qd[#k];)
-            });
+            let propagation = transition_code(cp, &self.layout, &state)?;
+            let qd_adds = cp
+                .qd
+                .iter()
+                .enumerate()
+                .map(|(k, &(i, j))| {
+                    let (at, k) = (lit(packed_at(&self.layout, i, j)?), lit(k));
+                    Ok(quote!(self.p[#at] += qd[#k];))
+                })
+                .collect::<Result<Vec<_>, CodegenError>>()?;
             let phi_finite = if phis.is_empty() {
                 quote!(true)
             } else {
