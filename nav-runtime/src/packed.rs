@@ -285,7 +285,7 @@ fn batch_end(cols: &[u16], at: usize, last: usize) -> usize {
 
 /// `out += sum_k w_k columns_k` (at most [`COLUMN_BATCH`] columns; weights past the columns
 /// are ignored, missing ones read as zero).
-#[inline]
+#[inline(never)]
 fn add_columns<T: Real, const N: usize>(out: &mut [T; N], columns: &[[T; N]], w: &[T]) {
     let negated = negated_weights(w);
     run_passes(
@@ -299,7 +299,7 @@ fn add_columns<T: Real, const N: usize>(out: &mut [T; N], columns: &[[T; N]], w:
 }
 
 /// [`add_columns`] into two outputs with their own weights, each column value loaded once.
-#[inline]
+#[inline(never)]
 fn add_columns_pair<T: Real, const N: usize>(
     out: &mut [T; N],
     out_next: &mut [T; N],
@@ -493,46 +493,7 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
         for (ar, m) in a.iter_mut().zip(rows) {
             self.group.correct(&m.h, ar);
         }
-        // As in `apply`: a fixed number of terms, so the loops unroll and vectorise.
-        match self.len {
-            0 => {}
-            1 => self.correct_first::<1, D>(rows, a),
-            2 if K >= 2 => self.correct_first::<2, D>(rows, a),
-            3 | 4 if K >= 4 => self.correct_first::<4, D>(rows, a),
-            5..=8 if K >= 8 => self.correct_first::<8, D>(rows, a),
-            _ => self.correct_first::<K, D>(rows, a),
-        }
-    }
-
-    /// [`Pending::correct`] over the first `L` terms; terms `len..L` get weight zero (their
-    /// stored values are finite: zero or an earlier term's, as [`gated_update`] checks).
-    fn correct_first<const L: usize, const D: usize>(
-        &self,
-        rows: &[ScalarMeasurement<'_, T>; D],
-        a: &mut [[T; N]; D],
-    ) {
-        let Some(terms) = self.at.first_chunk::<L>() else {
-            return;
-        };
-        // c_rk = (h_r . a_k) / s_k.
-        let mut c = [[T::ZERO; L]; D];
-        for (cr, m) in c.iter_mut().zip(rows) {
-            for (k, ((ck, ak), &sk)) in cr.iter_mut().zip(terms).zip(&self.inv_s).enumerate() {
-                *ck = if k < self.len {
-                    m.h.dot(ak) * sk
-                } else {
-                    T::ZERO
-                };
-            }
-        }
-        // Two rows at a time (a landmark's two components): each term value loaded once.
-        for (ap, cp) in a.chunks_mut(2).zip(c.chunks(2)) {
-            match (ap, cp) {
-                ([a0, a1], [c0, c1]) => subtract_terms_pair(a0, a1, 0, terms, c0, c1),
-                ([a0], [c0]) => subtract_terms(a0, 0, terms, c0),
-                _ => {}
-            }
-        }
+        correct_by_terms(&self.at, &self.inv_s, self.len, rows, a);
     }
 
     /// Holds `D` more terms (closing the block first), flushing first when they do not fit.
@@ -559,6 +520,94 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
         }
         self.len += D;
     }
+}
+
+/// `a_r <- a_r - sum_k a_k (h_r . a_k) / s_k` over the first `len` held terms `at` (their
+/// `1 / s_k` in `inv_s`): the held terms' part of [`Pending::correct`].
+fn correct_by_terms<T: Real, const N: usize, const K: usize, const D: usize>(
+    at: &[[T; N]; K],
+    inv_s: &[T; K],
+    len: usize,
+    rows: &[ScalarMeasurement<'_, T>; D],
+    a: &mut [[T; N]; D],
+) {
+    // As in `apply_terms`: a fixed number of terms, so the loops unroll and vectorise.
+    match len {
+        0 => {}
+        1 => correct_first::<T, N, 1, D>(at, inv_s, len, rows, a),
+        2 if K >= 2 => correct_first::<T, N, 2, D>(at, inv_s, len, rows, a),
+        3 | 4 if K >= 4 => correct_first::<T, N, 4, D>(at, inv_s, len, rows, a),
+        5..=8 if K >= 8 => correct_first::<T, N, 8, D>(at, inv_s, len, rows, a),
+        _ => correct_first::<T, N, K, D>(at, inv_s, len, rows, a),
+    }
+}
+
+/// [`correct_by_terms`] over the first `L` terms; terms `len..L` get weight zero (their
+/// stored values are finite: zero or an earlier term's, as [`gated_update`] checks).
+fn correct_first<T: Real, const N: usize, const L: usize, const D: usize>(
+    at: &[[T; N]],
+    inv_s: &[T],
+    len: usize,
+    rows: &[ScalarMeasurement<'_, T>; D],
+    a: &mut [[T; N]; D],
+) {
+    let Some(terms) = at.first_chunk::<L>() else {
+        return;
+    };
+    // c_rk = (h_r . a_k) / s_k.
+    let mut c = row_products(rows, terms);
+    for cr in &mut c {
+        for (k, (ck, &sk)) in cr.iter_mut().zip(inv_s).enumerate() {
+            *ck = if k < len { *ck * sk } else { T::ZERO };
+        }
+    }
+    // Two rows at a time (a landmark's two components): each term value loaded once.
+    for (ap, cp) in a.chunks_mut(2).zip(c.chunks(2)) {
+        match (ap, cp) {
+            ([a0, a1], [c0, c1]) => subtract_terms_pair(a0, a1, 0, terms, c0, c1),
+            ([a0], [c0]) => subtract_terms(a0, 0, terms, c0),
+            _ => {}
+        }
+    }
+}
+
+/// `out[r][k] = h_r . vectors[k]`, nonzero by nonzero: each nonzero's column is checked once
+/// for all the vectors, and two rows on the same columns (a landmark's) load each value once
+/// for both. The sums run in the order [`SparseRow::dot`] takes (the same values).
+fn row_products<T: Real, const N: usize, const L: usize, const D: usize>(
+    rows: &[ScalarMeasurement<'_, T>; D],
+    vectors: &[[T; N]; L],
+) -> [[T; L]; D] {
+    let mut out = [[T::ZERO; L]; D];
+    for (o, r) in out.chunks_mut(2).zip(rows.chunks(2)) {
+        match (o, r) {
+            ([o0, o1], [r0, r1]) if r0.h.cols == r1.h.cols => {
+                for ((&c, &h0), &h1) in r0.h.cols.iter().zip(r0.h.vals).zip(r1.h.vals) {
+                    let c = usize::from(c);
+                    if c < N {
+                        for ((p0, p1), v) in o0.iter_mut().zip(o1.iter_mut()).zip(vectors) {
+                            let x = v.get(c).copied().unwrap_or(T::ZERO);
+                            *p0 += h0 * x;
+                            *p1 += h1 * x;
+                        }
+                    }
+                }
+            }
+            (o, r) => {
+                for (or, m) in o.iter_mut().zip(r) {
+                    for (&c, &h) in m.h.cols.iter().zip(m.h.vals) {
+                        let c = usize::from(c);
+                        if c < N {
+                            for (p, v) in or.iter_mut().zip(vectors) {
+                                *p += h * v.get(c).copied().unwrap_or(T::ZERO);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out
 }
 
 /// `dst[j - from] -= sum_k w_k terms_k[j]` for `j` in `from..N`, `dst` being that run (a row
@@ -708,6 +757,29 @@ fn group_weights<T: Real, const G: usize>(w: &[T], first: usize) -> [T; G] {
         .unwrap_or([T::ZERO; G])
 }
 
+/// For each entry `j` in `from..N`, the terms' values there as one window of the terms laid
+/// end to end: term `k`'s value is at `k * N` ([`value_of_term`]). One pointer walks the
+/// entries, the terms are constant offsets from it, and the window's constant length lets the
+/// compiler drop the bounds checks (a surviving one fails the no-panic link proof).
+#[inline(always)]
+fn term_values<T, const N: usize, const G: usize>(
+    terms: &[[T; N]; G],
+    from: usize,
+) -> core::slice::Windows<'_, T> {
+    let span = G.saturating_sub(1) * N + 1;
+    terms
+        .as_flattened()
+        .get(from..)
+        .unwrap_or(&[])
+        .windows(span)
+}
+
+/// Term `k`'s value in a window of [`term_values`] (zero past it, which `k < G` rules out).
+#[inline(always)]
+fn value_of_term<T: Real>(window: &[T], k: usize, n: usize) -> T {
+    window.get(k * n).copied().unwrap_or(T::ZERO)
+}
+
 /// The kernel of [`subtract_terms`].
 struct OneRow<'a, T> {
     dst: &'a mut [T],
@@ -721,13 +793,10 @@ impl<T: Real, const N: usize> TermPass<T, N> for OneRow<'_, T> {
         let w: [T; G] = group_weights(self.w, first);
         // Subtracted from the entry as it goes: one multiply-subtract per term, no separate
         // sum to clear and subtract.
-        for (d, j) in self.dst.iter_mut().zip(self.from..N) {
-            // `j < N` already; said again for the bounds checks below, which LLVM does not
-            // always drop on its own (a surviving one fails the no-panic link proof).
-            let j = j.min(N - 1);
+        for (d, at) in self.dst.iter_mut().zip(term_values(terms, self.from)) {
             let mut s = *d;
-            for (&wk, t) in w.iter().zip(terms) {
-                s -= wk * t[j];
+            for (k, &wk) in w.iter().enumerate() {
+                s -= wk * value_of_term(at, k, N);
             }
             *d = s;
         }
@@ -748,11 +817,10 @@ impl<T: Real, const N: usize> TermPass<T, N> for TwoRows<'_, T> {
         let wu: [T; G] = group_weights(self.w[0], first);
         let wl: [T; G] = group_weights(self.w[1], first);
         let entries = self.upper.iter_mut().zip(self.lower.iter_mut());
-        for ((u, l), j) in entries.zip(self.from..N) {
-            let j = j.min(N - 1); // as in `OneRow`
+        for ((u, l), at) in entries.zip(term_values(terms, self.from)) {
             let (mut su, mut sl) = (*u, *l);
-            for ((&a, &b), t) in wu.iter().zip(&wl).zip(terms) {
-                let v = t[j];
+            for (k, (&a, &b)) in wu.iter().zip(&wl).enumerate() {
+                let v = value_of_term(at, k, N);
                 su -= a * v;
                 sl -= b * v;
             }
@@ -853,25 +921,26 @@ fn judge<T: Real, const D: usize>(
 }
 
 /// The state step of `D` sequential scalar updates with gain vectors `gains` (`P_k h_k^T`,
-/// each from the covariance after the components before it) and `1 / s_k`:
-/// `x <- x + sum_k c_k g_k`, `c_k = (y_k - h_k . sum_{m<k} c_m g_m) / s_k` (component `k`'s
-/// innovation at the state the earlier ones left). `x` is written only when every new value
-/// is finite (`Err(Diverged)` otherwise, `x` untouched).
+/// each from the covariance after the components before it), `products[k][m] = h_k . gains_m`
+/// and `1 / s_k`: `x <- x + sum_k c_k g_k`, `c_k = (y_k - sum_{m<k} c_m h_k . g_m) / s_k`
+/// (component `k`'s innovation at the state the earlier ones left). `x` is written only when
+/// every new value is finite (`Err(Diverged)` otherwise, `x` untouched).
 fn step_state<T: Real, const N: usize, const D: usize>(
     x: &mut [T; N],
-    rows: &[ScalarMeasurement<'_, T>; D],
+    products: &[[T; D]; D],
     innovation: &[T; D],
     inv_s: &[T; D],
     gains: &[[T; N]; D],
 ) -> Result<(), FilterError> {
     let mut scaled = [T::ZERO; D];
     for k in 0..D {
-        let (Some(m), Some(&y), Some(&is)) = (rows.get(k), innovation.get(k), inv_s.get(k)) else {
+        let (Some(pk), Some(&y), Some(&is)) = (products.get(k), innovation.get(k), inv_s.get(k))
+        else {
             break;
         };
         let mut moved = T::ZERO;
-        for (g, &c) in gains.iter().zip(&scaled).take(k) {
-            moved += m.h.dot(g) * c;
+        for (&p, &c) in pk.iter().zip(&scaled).take(k) {
+            moved += p * c;
         }
         if let Some(c) = scaled.get_mut(k) {
             *c = (y - moved) * is;
@@ -899,6 +968,8 @@ struct Accepted<T, const D: usize> {
     variance: [T; D],
     nis: T,
     inv_s: [T; D],
+    /// `h_k . a_l` of the final gain vectors (the sequential ones).
+    products: [[T; D]; D],
 }
 
 impl<T: Real, const D: usize> Accepted<T, D> {
@@ -924,23 +995,24 @@ impl<T: Real, const D: usize> Accepted<T, D> {
 
 /// The gate and the sequential form, shared by [`gated_update`] and
 /// [`gated_update_grouped`]: `gains[l]` is component `l`'s prior gain vector `P h_l^T` in
-/// whatever coordinates the caller keeps it and `along(k, g)` is `h_k` applied to such a
-/// vector. The joint NIS is gated on the prior
+/// whatever coordinates the caller keeps it and `products[k][l]` is `h_k` applied to it,
+/// `h_k P h_l^T`. The joint NIS is gated on the prior
 /// `S_kl = h_k P h_l^T + r_k delta_kl`; on acceptance, with the gain vectors `a_m` of the
 /// components before `k`, `P_k h_k^T = a_k - sum_m a_m (h_k a_m) / s_m`. Nothing outside
 /// `gains` is written; `Ok(Err(outcome))` is a rejection.
+///
+/// The sequential form keeps the products up to date as it changes the gains (`a_k -= c a_m`
+/// makes `h_j . a_k` change by `-c h_j . a_m`) instead of taking them again: a landmark's two
+/// rows cost the four prior products, not eight.
 fn gate_then_sequence<T: Real, const L: usize, const D: usize>(
     rows: &[ScalarMeasurement<'_, T>; D],
     innovation: &[T; D],
     gate: T,
     gains: &mut [[T; L]; D],
-    along: impl Fn(usize, &[T; L]) -> T,
+    mut products: [[T; D]; D],
 ) -> Result<Result<Accepted<T, D>, Outcome<T, D>>, FilterError> {
-    let mut s = [[T::ZERO; D]; D];
+    let mut s = products;
     for (k, (sk, m)) in s.iter_mut().zip(rows).enumerate() {
-        for (skl, g) in sk.iter_mut().zip(gains.iter()) {
-            *skl = along(k, g);
-        }
         if let Some(d) = sk.get_mut(k) {
             *d += m.r;
         }
@@ -957,16 +1029,33 @@ fn gate_then_sequence<T: Real, const L: usize, const D: usize>(
     let mut inv_s = [T::ZERO; D];
     for (k, m) in rows.iter().enumerate() {
         for mm in 0..k {
+            let product = |j: usize, l: usize| {
+                products
+                    .get(j)
+                    .and_then(|pj| pj.get(l))
+                    .copied()
+                    .unwrap_or(T::ZERO)
+            };
+            let c = product(k, mm) * inv_s.get(mm).copied().unwrap_or(T::ZERO);
             let (done, rest) = gains.split_at_mut(k);
-            if let (Some(gm), Some(gk), Some(&im)) = (done.get(mm), rest.first_mut(), inv_s.get(mm))
-            {
-                let c = along(k, gm) * im;
+            if let (Some(gm), Some(gk)) = (done.get(mm), rest.first_mut()) {
                 for (x, &y) in gk.iter_mut().zip(gm) {
                     *x -= y * c;
                 }
             }
+            for pj in products.iter_mut() {
+                let pjm = pj.get(mm).copied().unwrap_or(T::ZERO);
+                if let Some(pjk) = pj.get_mut(k) {
+                    *pjk -= c * pjm;
+                }
+            }
         }
-        let sk = gains.get(k).map_or(T::ZERO, |g| along(k, g)) + m.r;
+        let sk = products
+            .get(k)
+            .and_then(|pk| pk.get(k))
+            .copied()
+            .unwrap_or(T::ZERO)
+            + m.r;
         if !positive(sk) {
             return Err(FilterError::Diverged);
         }
@@ -978,6 +1067,7 @@ fn gate_then_sequence<T: Real, const L: usize, const D: usize>(
         variance,
         nis,
         inv_s,
+        products,
     }))
 }
 
@@ -1008,16 +1098,16 @@ pub fn gated_update<T: Real, const N: usize, const D: usize, const K: usize, con
     let h = rows.each_ref().map(|m| m.h);
     rows_times_covariance(&h, p, &mut a);
     pending.correct(rows, &mut a);
-    let accepted =
-        match gate_then_sequence(rows, &innovation, gate, &mut a, |k, g| rows[k].h.dot(g))? {
-            Ok(accepted) => accepted,
-            Err(rejected) => return Ok(rejected),
-        };
+    let products = row_products(rows, &a);
+    let accepted = match gate_then_sequence(rows, &innovation, gate, &mut a, products)? {
+        Ok(accepted) => accepted,
+        Err(rejected) => return Ok(rejected),
+    };
     let inv_s = accepted.inv_s;
     if !a.iter().all(|ak| all_finite(ak)) {
         return Err(FilterError::Diverged);
     }
-    step_state(x, rows, &innovation, &inv_s, &a)?;
+    step_state(x, &accepted.products, &innovation, &inv_s, &a)?;
     pending.push(p, &a, &inv_s);
     // A strong update (one that shrinks its innovation variance by more than
     // 1 / STRONG_UPDATE) is applied at once: the held form subtracts every term from the P

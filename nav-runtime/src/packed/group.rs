@@ -20,14 +20,16 @@
 //! strong update applies it at once, as it does them.
 
 use super::{
-    all_finite, gate_then_sequence, gated_update, step_state, subtract_from_triangle,
-    subtract_terms, unpack_column, Pending, ScalarMeasurement, SparseRow,
+    all_finite, correct_by_terms, gate_then_sequence, gated_update, step_state,
+    subtract_from_triangle, subtract_terms, unpack_column, Pending, ScalarMeasurement, SparseRow,
 };
 use crate::filter::{FilterError, Outcome};
 use crate::math::Real;
 
-/// The open block of grouped updates (see the module documentation).
-#[derive(Clone, Debug, PartialEq)]
+/// The open block of grouped updates (see the module documentation). A closed block's
+/// contents are scratch space (the next block's columns are unpacked into them before its
+/// first update is judged), so closed blocks compare equal whatever they hold.
+#[derive(Clone, Debug)]
 pub(super) struct Group<T, const N: usize, const G: usize> {
     /// `true` while the block holds updates.
     open: bool,
@@ -44,6 +46,19 @@ pub(super) struct Group<T, const N: usize, const G: usize> {
     inv_s: [T; G],
     /// Components accepted into the block.
     count: usize,
+}
+
+impl<T: PartialEq, const N: usize, const G: usize> PartialEq for Group<T, N, G> {
+    fn eq(&self, other: &Self) -> bool {
+        self.open == other.open
+            && (!self.open
+                || (self.basis == other.basis
+                    && self.c == other.c
+                    && self.w == other.w
+                    && self.v == other.v
+                    && self.inv_s == other.inv_s
+                    && self.count == other.count))
+    }
 }
 
 impl<T: Real, const N: usize, const G: usize> Group<T, N, G> {
@@ -123,19 +138,21 @@ impl<T: Real, const N: usize, const G: usize> Group<T, N, G> {
         }
     }
 
-    /// Marks the block closed (its contents stay readable until the next [`Group::begin`]).
+    /// Marks the block closed (its contents stay readable until the next block's columns are
+    /// loaded, [`Pending::load_columns`]).
     pub(super) fn forget(&mut self) {
         self.open = false;
     }
 
-    /// Opens the block on `basis`, `c` being the covariance's columns there.
-    fn begin(&mut self, basis: &[u16; G], c: [[T; N]; G]) {
-        *self = Self {
-            open: true,
-            basis: *basis,
-            c,
-            ..Self::new()
-        };
+    /// Opens the block on `basis`, `c` holding the covariance's columns there
+    /// ([`Pending::load_columns`]).
+    fn begin(&mut self, basis: &[u16; G]) {
+        self.open = true;
+        self.basis = *basis;
+        self.w = [[T::ZERO; G]; G];
+        self.v = [[T::ZERO; G]; G];
+        self.inv_s = [T::ZERO; G];
+        self.count = 0;
     }
 
     /// Components the block holds.
@@ -206,28 +223,39 @@ fn in_basis<T: Real, const D: usize, const G: usize>(
 }
 
 impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G> {
-    /// Columns `basis` of the covariance (with the held terms; the block must be closed),
-    /// each unpacked from the stored P and corrected by the held terms (`map` over the `u16`
-    /// indices: nothing large is copied).
-    fn columns(&self, p: &[T], basis: &[u16; G]) -> [[T; N]; G] {
-        let one = [T::ONE];
-        basis.map(|b| {
-            let b = [b];
-            let unit = [ScalarMeasurement {
+    /// Unpacks columns `basis` of the covariance (with the held terms) into the closed
+    /// block's `c`, its scratch space, where a block that begins on them keeps them: nothing
+    /// is moved (on a Cortex-M7 moving them cost some 4,000 instructions per block).
+    fn load_columns(&mut self, p: &[T], basis: &[u16; G]) {
+        for (column, &b) in self.group.c.iter_mut().zip(basis) {
+            unpack_column(p, usize::from(b), column);
+        }
+        // Two columns at a time, as a landmark's two rows are corrected (one compiled form).
+        fn unit<'a, T: Real>(b: &'a u16, one: &'a [T; 1]) -> ScalarMeasurement<'a, T> {
+            ScalarMeasurement {
                 h: SparseRow {
-                    cols: &b,
-                    vals: &one,
+                    cols: core::slice::from_ref(b),
+                    vals: one,
                 },
                 r: T::ZERO,
-            }];
-            let mut column = [[T::ZERO; N]; 1];
-            if let Some(stored) = column.first_mut() {
-                unpack_column(p, usize::from(b[0]), stored);
             }
-            self.correct(&unit, &mut column);
-            let [column] = column;
-            column
-        })
+        }
+        let one = [T::ONE];
+        let (at, inv_s, len) = (&self.at, &self.inv_s, self.len);
+        for (columns, b) in self.group.c.chunks_mut(2).zip(basis.chunks(2)) {
+            match (<&mut [[T; N]; 2]>::try_from(&mut *columns), b) {
+                (Ok(pair), [b0, b1]) => {
+                    let rows = [unit(b0, &one), unit(b1, &one)];
+                    correct_by_terms(at, inv_s, len, &rows, pair);
+                }
+                (_, [b0]) => {
+                    if let Ok(single) = <&mut [[T; N]; 1]>::try_from(columns) {
+                        correct_by_terms(at, inv_s, len, &[unit(b0, &one)], single);
+                    }
+                }
+                _ => {}
+            }
+        }
     }
 }
 
@@ -263,15 +291,17 @@ pub fn gated_update_grouped<
         // one correct): the ordinary path, which closes it when accepted.
         return gated_update(p, pending, x, rows, innovation, gate);
     }
-    // The block's columns and W, or the covariance's columns now for a block to begin.
-    let fresh = if pending.group.is_open_on(basis) {
-        None
+    // The block's columns and W, or the covariance's columns now for a block to begin
+    // (into the closed block's scratch space: a rejection leaves the block closed).
+    let fresh = !pending.group.is_open_on(basis);
+    if fresh {
+        pending.load_columns(p, basis);
+    }
+    let c = &pending.group.c;
+    let w = if fresh {
+        [[T::ZERO; G]; G]
     } else {
-        Some(pending.columns(p, basis))
-    };
-    let (c, w) = match &fresh {
-        Some(c) => (c, [[T::ZERO; G]; G]),
-        None => (&pending.group.c, pending.group.w),
+        pending.group.w
     };
     // A = P[B, B] at the start of the block; ah_k = A h_k (so that h_k . (C u) = ah_k . u),
     // v_k = h_k - W ah_k (so that P h_k^T = C v_k).
@@ -286,8 +316,9 @@ pub fn gated_update_grouped<
             *x = h - d;
         }
     }
-    let along = |k: usize, g: &[T; G]| ah.get(k).map_or(T::ZERO, |a| dot(a, g));
-    let accepted = match gate_then_sequence(rows, &innovation, gate, &mut v, along)? {
+    // h_k P h_l^T = (A h_k) . v_l.
+    let products = ah.each_ref().map(|ahk| v.each_ref().map(|vl| dot(ahk, vl)));
+    let accepted = match gate_then_sequence(rows, &innovation, gate, &mut v, products)? {
         Ok(accepted) => accepted,
         Err(rejected) => return Ok(rejected),
     };
@@ -296,10 +327,9 @@ pub fn gated_update_grouped<
         return Err(FilterError::Diverged);
     }
     let gains = v.each_ref().map(|vk| combine(c, vk));
-    step_state(x, rows, &innovation, &inv_s, &gains)?;
-    if let Some(c) = fresh {
-        pending.close_group(p);
-        pending.group.begin(basis, c);
+    step_state(x, &accepted.products, &innovation, &inv_s, &gains)?;
+    if fresh {
+        pending.group.begin(basis);
     }
     for (vk, &sk) in v.iter().zip(&inv_s) {
         pending.group.add(vk, sk);
