@@ -112,11 +112,40 @@ fn shared_columns_at_once<T: Real, const N: usize, const R: usize>(
     out: &mut [[T; N]; R],
 ) {
     let mut block = [[T::ZERO; N]; TERM_GROUP];
-    for (column, &c) in block.iter_mut().zip(cols) {
-        // A column past the matrix reads as zero, as everywhere here.
-        if usize::from(c) < N {
-            unpack_column(p, usize::from(c), column);
+    let mut k = 0;
+    while let Some(&c) = cols.get(k) {
+        let c = usize::from(c);
+        // Consecutive columns (a landmark's three) are one run: above the run, each row of P
+        // holds them side by side.
+        let run = cols
+            .get(k..)
+            .unwrap_or(&[])
+            .iter()
+            .zip(c..N)
+            .take(RUN)
+            .take_while(|&(&ci, j)| usize::from(ci) == j)
+            .count();
+        let columns = block.get_mut(k..).unwrap_or(&mut []);
+        match run {
+            // A column past the matrix reads as zero, as everywhere here.
+            0 => {}
+            1 => {
+                if let Some(column) = columns.first_mut() {
+                    unpack_column(p, c, column);
+                }
+            }
+            2 => {
+                if let Some(run) = columns.first_chunk_mut::<2>() {
+                    unpack_run(p, c, run);
+                }
+            }
+            _ => {
+                if let Some(run) = columns.first_chunk_mut::<RUN>() {
+                    unpack_run(p, c, run);
+                }
+            }
         }
+        k += run.max(1);
     }
     // Only the columns unpacked (a soft-float target pays for every multiply, zero or not),
     // through the kernels `columns_in_runs` uses (compiled once for both).
@@ -271,6 +300,52 @@ fn unpack_column<T: Real, const N: usize>(p: &[T], c: usize, column: &mut [T; N]
     match p.get(start..start + below.len()) {
         Some(run) => below.copy_from_slice(run),
         None => below.fill(T::ZERO),
+    }
+}
+
+/// The longest run of consecutive columns [`shared_columns_at_once`] unpacks together.
+const RUN: usize = 3;
+
+/// `columns[k] <- P[:, c + k]` for a run of `M` consecutive columns (`c + M <= N`): each row
+/// above the run holds the run's entries side by side, one bounds check for all `M`.
+#[inline]
+fn unpack_run<T: Real, const N: usize, const M: usize>(
+    p: &[T],
+    c: usize,
+    columns: &mut [[T; N]; M],
+) {
+    // (j, c..c + M) for j < c: packed index c at j = 0, then one row further, one column
+    // closer.
+    let mut index = c;
+    for j in 0..c.min(N) {
+        let values = p
+            .get(index..)
+            .and_then(|row| row.first_chunk::<M>())
+            .copied()
+            .unwrap_or([T::ZERO; M]);
+        for (column, v) in columns.iter_mut().zip(values) {
+            if let Some(e) = column.get_mut(j) {
+                *e = v;
+            }
+        }
+        index += N - j - 1;
+    }
+    // The run's own rows: column by column, as `unpack_column` does from row `c` on.
+    for (k, column) in columns.iter_mut().enumerate() {
+        let ck = (c + k).min(N);
+        let mut index = packed_index(N, c.min(ck), ck);
+        for j in c..ck {
+            if let Some(e) = column.get_mut(j) {
+                *e = p.get(index).copied().unwrap_or(T::ZERO);
+            }
+            index += N - j - 1;
+        }
+        let below = column.get_mut(ck..).unwrap_or(&mut []);
+        let start = packed_index(N, ck, ck);
+        match p.get(start..start + below.len()) {
+            Some(run) => below.copy_from_slice(run),
+            None => below.fill(T::ZERO),
+        }
     }
 }
 
@@ -932,20 +1007,7 @@ fn step_state<T: Real, const N: usize, const D: usize>(
     inv_s: &[T; D],
     gains: &[[T; N]; D],
 ) -> Result<(), FilterError> {
-    let mut scaled = [T::ZERO; D];
-    for k in 0..D {
-        let (Some(pk), Some(&y), Some(&is)) = (products.get(k), innovation.get(k), inv_s.get(k))
-        else {
-            break;
-        };
-        let mut moved = T::ZERO;
-        for (&p, &c) in pk.iter().zip(&scaled).take(k) {
-            moved += p * c;
-        }
-        if let Some(c) = scaled.get_mut(k) {
-            *c = (y - moved) * is;
-        }
-    }
+    let scaled = scaled_innovations(products, innovation, inv_s);
     // Each new value computed once (a soft-float target pays per operation), into an array
     // that starts as the new state rather than as a copy of the old one.
     let new: [T; N] = core::array::from_fn(|i| {
@@ -960,6 +1022,29 @@ fn step_state<T: Real, const N: usize, const D: usize>(
     }
     *x = new;
     Ok(())
+}
+
+/// The `c_k` of [`step_state`]: `c_k = (y_k - sum_{m<k} c_m products[k][m]) / s_k`.
+fn scaled_innovations<T: Real, const D: usize>(
+    products: &[[T; D]; D],
+    innovation: &[T; D],
+    inv_s: &[T; D],
+) -> [T; D] {
+    let mut scaled = [T::ZERO; D];
+    for k in 0..D {
+        let (Some(pk), Some(&y), Some(&is)) = (products.get(k), innovation.get(k), inv_s.get(k))
+        else {
+            break;
+        };
+        let mut moved = T::ZERO;
+        for (&p, &c) in pk.iter().zip(&scaled).take(k) {
+            moved += p * c;
+        }
+        if let Some(c) = scaled.get_mut(k) {
+            *c = (y - moved) * is;
+        }
+    }
+    scaled
 }
 
 /// An update inside its gate: the prior variances and NIS, and each component's `1 / s_k`
@@ -1532,23 +1617,37 @@ mod tests {
         const M: usize = 13;
         let p = packed_test_matrix(M);
         let dense = test_matrix_entry;
-        let cols: &[u16] = &[0, 5, 11, 12];
-        let cols = &cols[..TERM_GROUP.min(cols.len())];
         let vals = [
             [1.5, -0.5, 2.0, 0.25],
             [0.75, 1.0, -1.25, 3.0],
             [-2.0, 0.5, 0.5, 1.0],
         ];
-        let rows: [SparseRow<'_, f64>; 3] = core::array::from_fn(|r| SparseRow {
-            cols,
-            vals: &vals[r][..cols.len()],
-        });
-        assert_eq!(shared_columns(&rows), Some(cols));
-        let mut out = [[0.0; M]; 3];
-        shared_columns_at_once(cols, &rows, &p, &mut out);
-        assert_dense_product("shared_columns_at_once", &rows, &out, dense);
+        // Single columns, runs of two and three (unpacked together, `unpack_run`), one
+        // longer than a run, and runs that end at the last column.
+        let column_sets: [&[u16]; 5] = [
+            &[0, 5, 11, 12],
+            &[3, 4, 5, 9],
+            &[1, 2, 3, 4],
+            &[0, 10, 11, 12],
+            &[6, 8, 9, 12],
+        ];
+        let mut rows: [SparseRow<'_, f64>; 3] = [SparseRow {
+            cols: &[],
+            vals: &[],
+        }; 3];
+        for cols in column_sets {
+            let cols = &cols[..TERM_GROUP.min(cols.len())];
+            rows = core::array::from_fn(|r| SparseRow {
+                cols,
+                vals: &vals[r][..cols.len()],
+            });
+            assert_eq!(shared_columns(&rows), Some(cols));
+            let mut out = [[0.0; M]; 3];
+            shared_columns_at_once(cols, &rows, &p, &mut out);
+            assert_dense_product(&format!("shared columns {cols:?}"), &rows, &out, dense);
+        }
         // A column past the matrix reads as zero.
-        let past: &[u16] = &[0, 5, 11, 40];
+        let past: &[u16] = &[0, 11, 12, 13];
         let past = &past[past.len() - TERM_GROUP.min(past.len())..];
         let rows_past = [SparseRow {
             cols: past,

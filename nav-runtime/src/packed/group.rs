@@ -163,8 +163,9 @@ impl<T: Real, const N: usize, const G: usize> Group<T, N, G> {
     /// Holds one more accepted component: `W += v v^T / s`.
     fn add(&mut self, v: &[T; G], inv_s: T) {
         for (wa, &va) in self.w.iter_mut().zip(v) {
+            let g = va * inv_s;
             for (wab, &vb) in wa.iter_mut().zip(v) {
-                *wab += va * vb * inv_s;
+                *wab += g * vb;
             }
         }
         if let (Some(slot), Some(s)) = (self.v.get_mut(self.count), self.inv_s.get_mut(self.count))
