@@ -82,9 +82,13 @@ fn rows_times_covariance<T: Real, const N: usize, const R: usize>(
     rows: &[SparseRow<'_, T>; R],
     p: &[T],
     out: &mut [[T; N]; R],
+    scratch: Option<&mut ColumnBlock<T, N>>,
 ) {
     if let Some(cols) = shared_columns(rows) {
-        shared_columns_at_once(cols, rows, p, out);
+        match scratch {
+            Some(block) => shared_columns_at_once(cols, rows, p, out, block),
+            None => shared_columns_at_once(cols, rows, p, out, &mut [[T::ZERO; N]; TERM_GROUP]),
+        }
     } else if cfg!(target_arch = "arm") {
         columns_in_runs(rows, p, out);
     } else {
@@ -101,17 +105,21 @@ fn shared_columns<'a, T, const R: usize>(rows: &[SparseRow<'a, T>; R]) -> Option
         .then_some(cols)
 }
 
+/// Room for [`TERM_GROUP`] unpacked columns of P.
+type ColumnBlock<T, const N: usize> = [[T; N]; TERM_GROUP];
+
 /// [`rows_times_covariance`] for rows that share their columns `cols` ([`shared_columns`]):
-/// those columns unpacked once into one block, and each pair of rows one pass over it (no
-/// batches, no runs to find). Columns past [`TERM_GROUP`] are not read.
+/// those columns unpacked once into `block` (scratch space: whatever it holds is overwritten),
+/// and each pair of rows one pass over it (no batches, no runs to find). Columns past
+/// [`TERM_GROUP`] are not read.
 #[inline(never)]
 fn shared_columns_at_once<T: Real, const N: usize, const R: usize>(
     cols: &[u16],
     rows: &[SparseRow<'_, T>; R],
     p: &[T],
     out: &mut [[T; N]; R],
+    block: &mut ColumnBlock<T, N>,
 ) {
-    let mut block = [[T::ZERO; N]; TERM_GROUP];
     let mut k = 0;
     while let Some(&c) = cols.get(k) {
         let c = usize::from(c);
@@ -128,7 +136,11 @@ fn shared_columns_at_once<T: Real, const N: usize, const R: usize>(
         let columns = block.get_mut(k..).unwrap_or(&mut []);
         match run {
             // A column past the matrix reads as zero, as everywhere here.
-            0 => {}
+            0 => {
+                if let Some(column) = columns.first_mut() {
+                    column.fill(T::ZERO);
+                }
+            }
             1 => {
                 if let Some(column) = columns.first_mut() {
                     unpack_column(p, c, column);
@@ -426,7 +438,7 @@ pub struct ScalarMeasurement<'a, T> {
 ///
 /// `G > 0` adds a block for updates over `G` states ([`gated_update_grouped`]): however many
 /// such scalars come in a row, they are held as one rank-`G` term.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Pending<T, const N: usize, const K: usize, const G: usize = 0> {
     /// `at[k]`: term `k`'s vector `a_k` (term-major: the flush and the gain correction run
     /// down contiguous components, one SIMD lane per entry).
@@ -437,6 +449,21 @@ pub struct Pending<T, const N: usize, const K: usize, const G: usize = 0> {
     len: usize,
     /// The block of grouped updates.
     group: group::Group<T, N, G>,
+    /// Where a landmark update unpacks the columns of P it uses (kept here rather than on
+    /// the stack, because a fresh block would have to be cleared first: on a Cortex-M7 that
+    /// was 500 instructions per landmark). Scratch: equality ignores it.
+    scratch: ColumnBlock<T, N>,
+}
+
+impl<T: PartialEq, const N: usize, const K: usize, const G: usize> PartialEq
+    for Pending<T, N, K, G>
+{
+    fn eq(&self, other: &Self) -> bool {
+        self.at == other.at
+            && self.inv_s == other.inv_s
+            && self.len == other.len
+            && self.group == other.group
+    }
 }
 
 impl<T: Real, const N: usize, const K: usize, const G: usize> Default for Pending<T, N, K, G> {
@@ -454,6 +481,7 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
             inv_s: [T::ZERO; K],
             len: 0,
             group: group::Group::new(),
+            scratch: [[T::ZERO; N]; TERM_GROUP],
         }
     }
 
@@ -1181,7 +1209,7 @@ pub fn gated_update<T: Real, const N: usize, const D: usize, const K: usize, con
     // Prior gain vectors a_k = P h_k^T (P with the pending terms).
     let mut a = [[T::ZERO; N]; D];
     let h = rows.each_ref().map(|m| m.h);
-    rows_times_covariance(&h, p, &mut a);
+    rows_times_covariance(&h, p, &mut a, Some(&mut pending.scratch));
     pending.correct(rows, &mut a);
     let products = row_products(rows, &a);
     let accepted = match gate_then_sequence(rows, &innovation, gate, &mut a, products)? {
@@ -1245,7 +1273,7 @@ impl<T: Real, const R: usize> Transition<'_, T, R> {
         pending.flush(p);
         // A = Phi_R P (R x N), from the old P, so that P can then be overwritten in place.
         let mut a = [[T::ZERO; N]; R];
-        rows_times_covariance(&self.phi, p, &mut a);
+        rows_times_covariance(&self.phi, p, &mut a, None);
         // New P_ij = (A Phi^T)_ij. For j an identity row that is A_ij itself: the runs of such
         // columns, the same for every listed row, are copied.
         let mut gaps = [(0usize, 0usize); R];
@@ -1388,7 +1416,7 @@ impl<const M: usize> SlotStates<M> {
     ) {
         pending.flush(p);
         let mut jp = [[T::ZERO; N]; M];
-        rows_times_covariance(j, p, &mut jp);
+        rows_times_covariance(j, p, &mut jp, None);
         let mut xs = [T::ZERO; M];
         for (v, row) in xs.iter_mut().zip(j) {
             *v = row.dot(x);
@@ -1643,7 +1671,7 @@ mod tests {
             });
             assert_eq!(shared_columns(&rows), Some(cols));
             let mut out = [[0.0; M]; 3];
-            shared_columns_at_once(cols, &rows, &p, &mut out);
+            shared_columns_at_once(cols, &rows, &p, &mut out, &mut [[f64::NAN; M]; TERM_GROUP]);
             assert_dense_product(&format!("shared columns {cols:?}"), &rows, &out, dense);
         }
         // A column past the matrix reads as zero.
@@ -1654,7 +1682,13 @@ mod tests {
             vals: &vals[0][..past.len()],
         }];
         let mut out_past = [[0.0; M]; 1];
-        shared_columns_at_once(past, &rows_past, &p, &mut out_past);
+        shared_columns_at_once(
+            past,
+            &rows_past,
+            &p,
+            &mut out_past,
+            &mut [[f64::NAN; M]; TERM_GROUP],
+        );
         let in_range = [SparseRow {
             cols: &past[..past.len() - 1],
             vals: &vals[0][..past.len() - 1],
