@@ -101,12 +101,22 @@ fn rows_times_covariance<T: Real, const N: usize, const R: usize>(
 fn shared_columns<'a, T, const R: usize>(rows: &[SparseRow<'a, T>; R]) -> Option<&'a [u16]> {
     let (first, rest) = rows.split_first()?;
     let cols = first.cols;
-    (!cols.is_empty() && cols.len() <= TERM_GROUP && rest.iter().all(|row| row.cols == cols))
-        .then_some(cols)
+    (!cols.is_empty()
+        && cols.len() <= TERM_GROUP
+        && rest.iter().all(|row| same_columns(row.cols, cols)))
+    .then_some(cols)
 }
 
 /// Room for [`TERM_GROUP`] unpacked columns of P.
 type ColumnBlock<T, const N: usize> = [[T; N]; TERM_GROUP];
+
+/// `a == b` for column lists, element by element: the slice comparison calls `memcmp`,
+/// which compares byte by byte (some 120 instructions for a landmark's 8 columns on a
+/// Cortex-M7, three times per update).
+#[inline]
+fn same_columns(a: &[u16], b: &[u16]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x == y)
+}
 
 /// [`rows_times_covariance`] for rows that share their columns `cols` ([`shared_columns`]):
 /// those columns unpacked once into `block` (scratch space: whatever it holds is overwritten),
@@ -684,7 +694,7 @@ fn row_products<T: Real, const N: usize, const L: usize, const D: usize>(
     let mut out = [[T::ZERO; L]; D];
     for (o, r) in out.chunks_mut(2).zip(rows.chunks(2)) {
         match (o, r) {
-            ([o0, o1], [r0, r1]) if r0.h.cols == r1.h.cols => {
+            ([o0, o1], [r0, r1]) if same_columns(r0.h.cols, r1.h.cols) => {
                 for ((&c, &h0), &h1) in r0.h.cols.iter().zip(r0.h.vals).zip(r1.h.vals) {
                     let c = usize::from(c);
                     if c < N {

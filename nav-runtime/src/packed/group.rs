@@ -20,7 +20,7 @@
 //! strong update applies it at once, as it does them.
 
 use super::{
-    all_finite, correct_by_terms, gate_then_sequence, gated_update, step_state,
+    all_finite, correct_by_terms, gate_then_sequence, gated_update, same_columns, step_state,
     subtract_from_triangle, subtract_terms, unpack_column, Pending, ScalarMeasurement, SparseRow,
 };
 use crate::filter::{FilterError, Outcome};
@@ -81,7 +81,7 @@ impl<T: Real, const N: usize, const G: usize> Group<T, N, G> {
     }
 
     fn is_open_on(&self, basis: &[u16; G]) -> bool {
-        self.open && self.basis == *basis
+        self.open && same_columns(&self.basis, basis)
     }
 
     /// `(C W C^T)_ij`: what the block subtracts from entry `(i, j)`.
