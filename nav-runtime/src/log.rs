@@ -9,8 +9,8 @@
 //!
 //! [`LogReader`] is a zero-allocation streaming decoder over `&[u8]` (an `include_bytes!` blob
 //! in firmware, a file's bytes on the host); [`LogWriter`] encodes into any [`Sink`] (a
-//! `&mut [u8]` through [`SliceSink`], a `Vec<u8>` or, with `std`, any `std::io::Write` through
-//! [`IoSink`]). Corrupt or truncated input is an error naming the record index and byte
+//! `&mut [u8]` through [`SliceSink`], a `Vec<u8>` or, with the `std` feature, any
+//! `std::io::Write` through `IoSink`). Corrupt or truncated input is an error naming the record index and byte
 //! offset, never a panic; records of unknown kinds are returned as [`Record::Unknown`] and
 //! skipped by their length.
 
