@@ -110,9 +110,10 @@ ram_of() {
     held=$(sed -n 's/^pub const HELD_DOWNDATES: usize = \([0-9]*\);/\1/p' "$lib")
     grouped=$(sed -n 's/^pub const N_GROUPED: usize = \([0-9]*\);/\1/p' "$lib")
     if [ -n "$held" ]; then
-        # + the block of grouped updates: columns, W, gain vectors, 1/s, indices, count, flag.
+        # + the block of grouped updates: columns, W, gain vectors, 1/s, indices, count, flag;
+        # + the scratch block of 8 columns (nav_runtime's TERM_GROUP on these ARM targets).
         local g=${grouped:-0}
-        echo $(((n + ncov + held * n + held + g * n + 2 * g * g + g) * bytes + 4 + 2 * g + 4 + 1))
+        echo $(((n + ncov + held * n + held + g * n + 2 * g * g + g + 8 * n) * bytes + 4 + 2 * g + 4 + 1))
     else
         echo $(((n + ncov) * bytes))
     fi

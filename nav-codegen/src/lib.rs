@@ -372,10 +372,13 @@ fn readme(
         let held = (k * n + k) * bytes + ptr;
         let g = source.stats.grouped_states;
         let group = (g * n + 2 * g * g + g) * bytes + 2 * g + ptr + 1;
+        // The scratch block landmark updates unpack their columns of P into.
+        let columns = column_block(&target.rust_target);
+        let scratch = columns * n * bytes;
         let _ = writeln!(
             r,
-            "- RAM of the filter state: {} bytes (x: {} + P: {} + {k} held covariance downdates: {held} + block of {g} grouped states: {group})",
-            (n + np) * bytes + held + group,
+            "- RAM of the filter state: {} bytes (x: {} + P: {} + {k} held covariance downdates: {held} + block of {g} grouped states: {group} + {columns} columns of scratch: {scratch})",
+            (n + np) * bytes + held + group + scratch,
             n * bytes,
             np * bytes
         );
@@ -412,6 +415,22 @@ fn readme(
 
 #[cfg(test)]
 mod tests;
+
+/// Columns in the scratch block of `nav_runtime::packed::Pending` on `rust_target`: its
+/// `TERM_GROUP`, 8 on 32-bit ARM and 4 elsewhere (the host: this machine's).
+fn column_block(rust_target: &str) -> usize {
+    let arm = if rust_target == "host" {
+        cfg!(target_arch = "arm")
+    } else {
+        let arch = rust_target.split('-').next().unwrap_or("");
+        arch.starts_with("thumb") || arch.starts_with("arm")
+    };
+    if arm {
+        8
+    } else {
+        4
+    }
+}
 
 /// Bytes of a `usize` on `rust_target` (`host`: this machine's).
 fn pointer_bytes(rust_target: &str) -> usize {
