@@ -381,7 +381,8 @@ fn batch_end(cols: &[u16], at: usize, last: usize) -> usize {
 }
 
 /// `out += sum_k w_k columns_k` (at most [`COLUMN_BATCH`] columns; weights past the columns
-/// are ignored, missing ones read as zero).
+/// are ignored, missing ones read as zero). Not inlined, nor is [`add_columns_pair`]: inlined
+/// into their two callers they cost the Cortex-M7 filter 17 KiB of flash for no speed.
 #[inline(never)]
 fn add_columns<T: Real, const N: usize>(out: &mut [T; N], columns: &[[T; N]], w: &[T]) {
     let negated = negated_weights(w);

@@ -17,10 +17,12 @@ use crate::log::{
 use crate::math::{Mat3, Vec3};
 use crate::quat::Quat;
 
-/// A filter with 24 states that records every update's arguments and accepts everything.
+/// A filter with 24 states that records every update's arguments and accepts everything
+/// (or, with `landmarks_fail`, fails every landmark update as a numerically spent slot does).
 #[derive(Default)]
 struct Mock {
     calls: Vec<(&'static str, [f64; 4])>,
+    landmarks_fail: bool,
 }
 
 struct MockInputs;
@@ -104,6 +106,9 @@ impl LandmarkFilter for Mock {
         z: [f64; 2],
     ) -> Result<Outcome<f64, 2>, FilterError> {
         self.calls.push(("landmark", [z[0], z[1], 0.0, 0.0]));
+        if self.landmarks_fail {
+            return Err(FilterError::NotPositive);
+        }
         Ok(accepted([0.0; 2]))
     }
     fn init_landmark_map_building(
@@ -120,7 +125,8 @@ impl LandmarkFilter for Mock {
     fn init_landmark_map_based(&mut self, _: usize, _: f64) -> Result<(), FilterError> {
         Ok(())
     }
-    fn drop_landmark(&mut self, _: usize) -> Result<(), FilterError> {
+    fn drop_landmark(&mut self, slot: usize) -> Result<(), FilterError> {
+        self.calls.push(("drop", [slot as f64, 0.0, 0.0, 0.0]));
         Ok(())
     }
 }
@@ -369,4 +375,57 @@ fn a_corrupt_record_is_reported_and_the_next_one_replayed() {
     let e = r.step().unwrap().unwrap_err();
     assert!(matches!(e.kind, ReplayErrorKind::Navigation(_)), "{e}");
     assert_eq!(r.navigator().solution(), before);
+}
+
+/// One track seen in three frames, 0.1 s apart, by a filter whose landmark updates fail
+/// numerically (`NotPositive`, as a slot whose covariance no longer gives a positive definite
+/// innovation covariance does) or succeed.
+fn three_sightings(landmarks_fail: bool) -> (Vec<(&'static str, [f64; 4])>, ReplayCounts) {
+    let mut w = LogWriter::new(Vec::new(), &header(None)).unwrap();
+    for frame in 0..3 {
+        for k in 1..=10 {
+            w.imu(&stationary_imu(f64::from(frame * 10 + k) * 0.01))
+                .unwrap();
+        }
+        w.camera(0.1 * f64::from(frame + 1), &[TRACK]).unwrap();
+    }
+    let bytes = w.finish();
+    let filter = Mock {
+        landmarks_fail,
+        ..Mock::default()
+    };
+    let mut r: Replay<'_, Mock, NoMap, 1> =
+        Replay::new(&bytes, filter, &settings(), NoMap).unwrap();
+    let counts = r.run().unwrap();
+    (r.navigator().filter().calls.clone(), counts)
+}
+
+#[test]
+fn a_landmark_update_that_fails_numerically_drops_the_landmark_and_bans_its_track() {
+    let kinds = |calls: &[(&'static str, [f64; 4])]| -> Vec<&'static str> {
+        calls
+            .iter()
+            .map(|c| c.0)
+            .filter(|&k| k != "predict")
+            .collect()
+    };
+    // The control: the first sight initialises the slot, the next two update it.
+    let (calls, counts) = three_sightings(false);
+    assert_eq!(kinds(&calls), ["init", "landmark", "landmark"]);
+    assert_eq!((counts.landmark_accepted, counts.landmark_unusable), (2, 0));
+    // The second sight's update fails: the slot is dropped and the track banned, the replay
+    // goes on (no error), and the third sight of the banned track is used for nothing.
+    let (calls, counts) = three_sightings(true);
+    assert_eq!(kinds(&calls), ["init", "landmark", "drop"]);
+    assert_eq!(calls.iter().find(|c| c.0 == "drop").unwrap().1[0], 0.0);
+    assert_eq!(
+        (
+            counts.camera_frames,
+            counts.landmark_accepted,
+            counts.landmark_unusable,
+            counts.landmark_initialised
+        ),
+        (3, 0, 1, 1)
+    );
+    assert_eq!(counts.predicts, 3);
 }
