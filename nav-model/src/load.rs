@@ -18,7 +18,7 @@ pub fn ron_options() -> ron::Options {
     ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
 }
 
-/// Parse a RON file into `T` (with positions for every [`Text`]); a syntax or schema error
+/// Parse a RON file into `T` (with positions for every [`Text`](crate::source::Text)); a syntax or schema error
 /// becomes a diagnostic.
 pub fn parse_ron<T: serde::de::DeserializeOwned>(
     file: &Arc<SourceFile>,

@@ -14,7 +14,7 @@
 //! ```
 //!
 //! Modules: [`graph`] (hash-consed scalar DAG), [`diff`] (chain rule), [`simplify`] (egg),
-//! [`lower`] (model expressions to the DAG), [`derive`] (linearisation), [`step`]
+//! [`lower`] (model expressions to the DAG), [`derive`](mod@derive) (linearisation), [`step`]
 //! (discretisation, structure of P, filter programs), [`program`] (the IR and its
 //! interpreter), [`structure`] (patterns), [`stats`] (figures for reports).
 #![forbid(unsafe_code)]

@@ -57,7 +57,7 @@ pub enum Command {
         /// Target profile name (see `navsynth targets`) or path to a target .ron file.
         #[arg(long)]
         target: String,
-        /// Output directory (default: out/<model>-<target>).
+        /// Output directory (default: `out/MODEL-TARGET`, from the model's file stem and the target).
         #[arg(long)]
         out: Option<PathBuf>,
     },
