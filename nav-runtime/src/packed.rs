@@ -695,7 +695,11 @@ fn row_products<T: Real, const N: usize, const L: usize, const D: usize>(
     let mut out = [[T::ZERO; L]; D];
     for (o, r) in out.chunks_mut(2).zip(rows.chunks(2)) {
         match (o, r) {
-            ([o0, o1], [r0, r1]) if same_columns(r0.h.cols, r1.h.cols) => {
+            // (Equal lengths of values too, so that the pair stops where each row's own
+            // `dot` would.)
+            ([o0, o1], [r0, r1])
+                if same_columns(r0.h.cols, r1.h.cols) && r0.h.vals.len() == r1.h.vals.len() =>
+            {
                 for ((&c, &h0), &h1) in r0.h.cols.iter().zip(r0.h.vals).zip(r1.h.vals) {
                     let c = usize::from(c);
                     if c < N {
@@ -1651,6 +1655,46 @@ mod tests {
 
     /// Rows that share their columns (a measurement's components) take one unpacked block:
     /// a pair and a single row, against the dense product; rows that differ do not qualify.
+    /// `row_products` gives each row's own `dot` with each vector, bit for bit: rows on the
+    /// same columns (taken as a pair), on other columns, with a column past the vectors, and
+    /// a pair whose second row has fewer values than columns (each stops where its `dot`
+    /// does).
+    #[test]
+    fn row_products_equal_the_dot_products() {
+        let vectors: [[f64; 6]; 3] = core::array::from_fn(|k| {
+            core::array::from_fn(|j| 0.37 * (k as f64 + 1.0) - 0.11 * j as f64 * j as f64)
+        });
+        let row = |cols: &'static [u16], vals: &'static [f64]| ScalarMeasurement {
+            h: SparseRow { cols, vals },
+            r: 1.0,
+        };
+        let cases: [[ScalarMeasurement<'_, f64>; 3]; 3] = [
+            [
+                row(&[0, 2, 5], &[1.5, -0.25, 2.0]),
+                row(&[0, 2, 5], &[-0.5, 3.0, 0.75]),
+                row(&[1, 4], &[2.5, -1.0]),
+            ],
+            [
+                row(&[1, 3, 9], &[1.0, 2.0, 3.0]),
+                row(&[1, 3, 4], &[0.5, 0.5, 0.5]),
+                row(&[5], &[-2.0]),
+            ],
+            [
+                row(&[0, 2, 5], &[1.5, -0.25, 2.0]),
+                row(&[0, 2, 5], &[-0.5, 3.0]),
+                row(&[], &[]),
+            ],
+        ];
+        for rows in &cases {
+            let out = row_products(rows, &vectors);
+            for (r, m) in rows.iter().enumerate() {
+                for (k, v) in vectors.iter().enumerate() {
+                    assert_eq!(out[r][k], m.h.dot(v), "row {r}, vector {k}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn shared_columns_equal_the_dense_product() {
         const M: usize = 13;
