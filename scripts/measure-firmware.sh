@@ -61,7 +61,12 @@ build() {
             ${opt:+CARGO_PROFILE_RELEASE_OPT_LEVEL=$opt} \
             ${model:+NAVSYNTH_MODEL="$model"} \
             cargo build --release --quiet --target "$rust_target" --features "$profile"
-    )
+    ) || {
+        # Said here: the caller reads this function's output, and a failed build must not
+        # leave it measuring the previous build's binary.
+        echo "the $variant firmware did not build (cargo's errors above)" >&2
+        return 1
+    }
     echo "$work/$variant/$rust_target/release/navsynth-firmware"
 }
 
