@@ -145,13 +145,8 @@ fn shared_columns_at_once<T: Real, const N: usize, const R: usize>(
             .count();
         let columns = block.get_mut(k..).unwrap_or(&mut []);
         match run {
-            // A column past the matrix reads as zero, as everywhere here.
-            0 => {
-                if let Some(column) = columns.first_mut() {
-                    column.fill(T::ZERO);
-                }
-            }
-            1 => {
+            // A single column, or one past the matrix (zero, as everywhere here).
+            0 | 1 => {
                 if let Some(column) = columns.first_mut() {
                     unpack_column(p, c, column);
                 }
@@ -263,8 +258,11 @@ fn columns_in_runs<T: Real, const N: usize, const R: usize>(
             let pair = rows.get(r + 1).and_then(|next| {
                 let at_next = cursor.get(r + 1).copied().unwrap_or(0);
                 let end_next = batch_end(next.cols, at_next, last);
-                (next.cols.get(at_next..end_next) == row.cols.get(at..end))
-                    .then(|| next.vals.get(at_next..).unwrap_or(&[]))
+                let same = match (next.cols.get(at_next..end_next), row.cols.get(at..end)) {
+                    (Some(a), Some(b)) => same_columns(a, b),
+                    (a, b) => a.is_none() && b.is_none(),
+                };
+                same.then(|| next.vals.get(at_next..).unwrap_or(&[]))
             });
             // A value missing from a malformed row reads as zero, like an index out of range.
             let cols = row.cols.get(at..end).unwrap_or(&[]);
@@ -308,20 +306,13 @@ fn columns_in_runs<T: Real, const N: usize, const R: usize>(
 /// `u8`).
 const COLUMN_BATCH: usize = 8;
 
-/// `column <- P[:, c]`.
+/// `column <- P[:, c]` (zero for a column past the matrix): a run of one column.
 #[inline]
 fn unpack_column<T: Real, const N: usize>(p: &[T], c: usize, column: &mut [T; N]) {
-    let (above, below) = column.split_at_mut(c.min(N));
-    // (j, c) for j < c: packed index c at j = 0, then one row further, one column closer.
-    let mut index = c;
-    for (j, v) in above.iter_mut().enumerate() {
-        *v = p.get(index).copied().unwrap_or(T::ZERO);
-        index += N - j - 1;
-    }
-    let start = packed_index(N, c.min(N), c.min(N));
-    match p.get(start..start + below.len()) {
-        Some(run) => below.copy_from_slice(run),
-        None => below.fill(T::ZERO),
+    if c < N {
+        unpack_run(p, c, core::array::from_mut(column));
+    } else {
+        column.fill(T::ZERO);
     }
 }
 
@@ -1691,6 +1682,22 @@ mod tests {
                 for (k, v) in vectors.iter().enumerate() {
                     assert_eq!(out[r][k], m.h.dot(v), "row {r}, vector {k}");
                 }
+            }
+        }
+    }
+
+    /// Every column of the test matrix unpacks to the dense column; one past the matrix to
+    /// zeros (not to entries of other columns).
+    #[test]
+    fn unpack_column_reads_the_dense_column_or_zeros() {
+        const M: usize = 13;
+        let p = packed_test_matrix(M);
+        for c in 0..M + 3 {
+            let mut column = [f64::NAN; M];
+            unpack_column(&p, c, &mut column);
+            for (j, &v) in column.iter().enumerate() {
+                let expected = if c < M { test_matrix_entry(j, c) } else { 0.0 };
+                assert_eq!(v, expected, "column {c}, row {j}");
             }
         }
     }
