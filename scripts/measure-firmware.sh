@@ -26,7 +26,9 @@
 #      stated in the table: QEMU has no cycle model).
 #
 # "filter cycle" = predict + 8 x (pseudorange + pseudorange rate) + 8 x landmark update, from
-# the mean accepted-call counts (the target's definition: n = 8 landmarks, 8 satellites);
+# the mean accepted-call counts (the target's definition: n = 8 landmarks, 8 satellites),
+# + the closed loop's `settle_state` calls: once after the GNSS epoch (the largest, which adds
+# the epoch's held state step to x) and once after each landmark update (the smallest);
 # "navigator cycle" = everything between two filter predicts in the replay (10 IMU steps of
 # the f64 INS, GNSS prediction and fault detection, landmark management, the filter calls,
 # log decoding), mean over all 300 cycles and over the 30 that hold a GNSS epoch.
@@ -134,12 +136,15 @@ measure() {
     prr=$(field "$out" "insn pseudorange_rate " mean)
     lm=$(field "$out" "insn landmark " mean)
     init=$(field "$out" "insn landmark_init " mean)
+    local settle_max settle_min
+    settle_max=$(field "$out" "insn settle " max)
+    settle_min=$(field "$out" "insn settle " min)
     cyc=$(field "$out" "insn cycle " mean)
     cycmax=$(field "$out" "insn cycle " max)
     gcyc=$(field "$out" "insn cycle_with_gnss " mean)
     gcycmax=$(field "$out" "insn cycle_with_gnss " max)
     stack=$(field "$out" stack peak_bytes)
-    local filter_cycle=$((predict + 8 * (pr + prr) + slots * lm))
+    local filter_cycle=$((predict + 8 * (pr + prr) + slots * lm + settle_max + slots * settle_min))
     local filter_text image static
     filter_text=$(text_of "$elf" "navsynth_firmware::filter::|nav_runtime::packed::")
     image=$(section_sum "$elf" ".vector_table .text .rodata .data")

@@ -2,7 +2,8 @@
 //! [`Synthesis`]: constants, state indices, input structs, the packed-covariance filter struct,
 //! one method per filter program, slot dispatchers and the nav-runtime trait impls.
 
-use std::collections::{BTreeMap, HashMap};
+use std::cell::RefCell;
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::fmt::Write as _;
 
 use nav_model::expr::Shape;
@@ -148,6 +149,8 @@ struct Method {
 
 /// Everything the generator knows while building one crate.
 struct Gen<'a> {
+    /// The `SinCosMemo` fields the emitted methods use (see `EmitSettings::memoize_trig`).
+    trig_memos: RefCell<BTreeSet<String>>,
     synthesis: &'a Synthesis,
     model: &'a Model,
     real: RealKind,
@@ -283,7 +286,12 @@ pub fn filter_source(
         model,
         real,
         real_ty,
-        settings: EmitSettings { real, fma },
+        settings: EmitSettings {
+            real,
+            fma,
+            memoize_trig: false,
+        },
+        trig_memos: RefCell::new(BTreeSet::new()),
         layout,
         inputs: InputStruct::new("Inputs", &model.inputs)?,
         meas_structs,
@@ -303,6 +311,26 @@ impl Gen<'_> {
         match self.real {
             RealKind::F32 => quote!(0.0_f32),
             RealKind::F64 => quote!(0.0_f64),
+        }
+    }
+
+    /// State `i` as a reader sees it: in the compact form the stored `x` lacks the held state
+    /// step of a block of grouped updates (`nav_runtime::packed::Pending::state`).
+    fn state_read(&self, i: &TokenStream) -> TokenStream {
+        if self.compact.is_some() {
+            quote!(self.pending.state(&self.x, #i))
+        } else {
+            quote!(self.x[#i])
+        }
+    }
+
+    /// What a method that writes states of `x` does first: in the compact form, the held
+    /// state step goes into `x` (`nav_runtime::packed::Pending::settle`).
+    fn settle_state(&self) -> TokenStream {
+        if self.compact.is_some() {
+            quote!(self.pending.settle(&mut self.x);)
+        } else {
+            TokenStream::new()
         }
     }
 
@@ -1016,6 +1044,42 @@ impl Gen<'_> {
                 quote!(Some(cov_index(i, j).and_then(|k| self.p.get(k).copied()).unwrap_or(#zero))),
             )
         };
+        // The sine and cosine memos the methods use (already emitted: the set is complete).
+        let memos = self.trig_memos.borrow().clone();
+        let memo_fields = memos.iter().map(|name| {
+            let doc = doc_text(&format!(
+                "Sine and cosine of the last `inputs.{}` the updates took them of (a cache: equality ignores it).",
+                name.trim_start_matches("sin_cos_")
+            ));
+            let field = ident(name);
+            quote!(#[doc = #doc] #field: nav_runtime::math::SinCosMemo<Real>,)
+        });
+        let memo_inits: Vec<TokenStream> = memos
+            .iter()
+            .map(|name| {
+                let field = ident(name);
+                quote!(, #field: nav_runtime::math::SinCosMemo::new())
+            })
+            .collect();
+        let (error_state, state_i, clear_step, settle_state) = if self.compact.is_some() {
+            (
+                quote!(self.pending.settled(&self.x)),
+                self.state_read(&quote!(i)),
+                quote!(self.pending.clear_state_step();),
+                quote! {
+                    fn settle_state(&mut self) {
+                        self.pending.settle(&mut self.x);
+                    }
+                },
+            )
+        } else {
+            (
+                quote!(self.x),
+                quote!(self.x[i]),
+                TokenStream::new(),
+                TokenStream::new(),
+            )
+        };
         let items = quote! {
             use nav_runtime::filter::{ErrorStateFilter, FilterError, Outcome};
             #packed_use
@@ -1076,6 +1140,7 @@ impl Gen<'_> {
                 x: [Real; N_STATES],
                 p: [Real; N_COV],
                 #pending_field
+                #(#memo_fields)*
             }
 
             impl Default for Filter {
@@ -1088,15 +1153,15 @@ impl Gen<'_> {
             impl Filter {
                 /// A filter at zero error with the model's initial covariance.
                 pub const fn new() -> Self {
-                    Self { x: [#zero; N_STATES], p: INITIAL_P #pending_init }
+                    Self { x: [#zero; N_STATES], p: INITIAL_P #pending_init #(#memo_inits)* }
                 }
                 /// A filter with the given error state and packed covariance (see [`cov_index`]).
                 pub const fn from_parts(x: [Real; N_STATES], p: [Real; N_COV]) -> Self {
-                    Self { x, p #pending_init }
+                    Self { x, p #pending_init #(#memo_inits)* }
                 }
                 /// The error state.
-                pub const fn error_state(&self) -> &[Real; N_STATES] {
-                    &self.x
+                pub fn error_state(&self) -> [Real; N_STATES] {
+                    #error_state
                 }
                 #packed_covariance
                 #(#methods)*
@@ -1112,7 +1177,7 @@ impl Gen<'_> {
                     Filter::predict(self, inputs, dt)
                 }
                 fn state(&self, i: usize) -> Option<Real> {
-                    self.x.get(i).copied()
+                    (i < N_STATES).then(|| #state_i)
                 }
                 fn covariance(&self, i: usize, j: usize) -> Option<Real> {
                     if i >= N_STATES || j >= N_STATES {
@@ -1122,7 +1187,9 @@ impl Gen<'_> {
                 }
                 fn reset_state(&mut self) {
                     self.x = [#zero; N_STATES];
+                    #clear_step
                 }
+                #settle_state
             }
             #ins
             #gnss
@@ -1211,9 +1278,16 @@ impl Gen<'_> {
         let zero = self.zero();
         let v = |a: usize| {
             let (x, y, z) = (&c[a], &c[a + 1], &c[a + 2]);
-            quote!(Vec3::new(self.x[#x], self.x[#y], self.x[#z]))
+            quote!(Vec3::new(x[#x], x[#y], x[#z]))
+        };
+        let settle = self.settle_state();
+        let state = if self.compact.is_some() {
+            quote!(self.pending.settled(&self.x))
+        } else {
+            quote!(self.x)
         };
         let (p0, p1, v0, v1) = (&c[0], &c[1], &c[2], &c[3]);
+        let horizontal = [p0, p1, v0, v1].map(|i| self.state_read(i));
         let (att, gb, gs, ab, asf) = (v(4), v(7), v(10), v(13), v(16));
         // A model with the zero-velocity measurement (blocks/zero-velocity.ron: no inputs, the
         // two horizontal components) overrides the trait's no-op default.
@@ -1237,26 +1311,30 @@ impl Gen<'_> {
             m.name == "altimeter" && m.slot.is_none() && m.inputs.is_empty() && m.h.len() == 1
         });
         let vertical = match (self.state_const("x5"), self.state_const("x6")) {
-            (Some(h), Some(vu)) if altimeter => quote! {
+            (Some(h), Some(vu)) if altimeter => {
+                let (vertical_h, vertical_vu) = (self.state_read(&h), self.state_read(&vu));
+                quote! {
                 const VERTICAL_CHANNEL: bool = true;
                 fn update_altimeter(&mut self, inputs: &Inputs, height: #real) -> Result<Option<Outcome<#real, 1>>, FilterError> {
                     Filter::update_altimeter(self, inputs, [height]).map(Some)
                 }
                 fn vertical_errors(&self) -> (#real, #real) {
-                    (self.x[#h], self.x[#vu])
+                    (#vertical_h, #vertical_vu)
                 }
-            },
+                }
+            }
             _ => TokenStream::new(),
         };
         quote! {
             impl InsErrorFilter for Filter {
                 fn ins_correction(&self) -> nav_runtime::ins::Correction<#real> {
                     use nav_runtime::math::Vec3;
+                    let x = #state;
                     nav_runtime::ins::Correction {
-                        position_east: self.x[#p0],
-                        position_north: self.x[#p1],
-                        velocity_east: self.x[#v0],
-                        velocity_north: self.x[#v1],
+                        position_east: x[#p0],
+                        position_north: x[#p1],
+                        velocity_east: x[#v0],
+                        velocity_north: x[#v1],
                         attitude: #att,
                         gyro_bias: #gb,
                         gyro_scale: #gs,
@@ -1264,7 +1342,11 @@ impl Gen<'_> {
                         accel_scale: #asf,
                     }
                 }
+                fn horizontal_errors(&self) -> [#real; 4] {
+                    [#(#horizontal),*]
+                }
                 fn reset_ins_errors(&mut self) {
+                    #settle
                     for i in [#(#c),*] {
                         self.x[i] = #zero;
                     }
@@ -1309,6 +1391,11 @@ impl Gen<'_> {
         };
         let real = &self.real_ty;
         let zero = self.zero();
+        let (clock, clock_drift, settle) = (
+            self.state_read(&clk),
+            self.state_read(&clkd),
+            self.settle_state(),
+        );
         let pr_fn = ident(&format!("update_{}_innovation", pr.name));
         let prr_fn = ident(&format!("update_{}_innovation", prr.name));
         let pr_s = &pr_struct.name;
@@ -1327,9 +1414,10 @@ impl Gen<'_> {
                     self.#prr_fn(inputs, &#prr_s { #prr_r, #prr_v }, [innovation])
                 }
                 fn clock_errors(&self) -> (#real, #real) {
-                    (self.x[#clk], self.x[#clkd])
+                    (#clock, #clock_drift)
                 }
                 fn reset_clock_errors(&mut self) {
+                    #settle
                     self.x[#clk] = #zero;
                     self.x[#clkd] = #zero;
                 }

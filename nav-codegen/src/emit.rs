@@ -26,8 +26,13 @@ pub enum RealKind {
 }
 
 impl RealKind {
-    /// The libm function for `base` (`sqrt` -> `sqrtf` in single precision).
+    /// The function for `base`: libm's (`sqrt` -> `sqrtf` in single precision), except the
+    /// single-precision square root, `nav_runtime::math::sqrtf` (the FPU's instruction on
+    /// targets that have one, libm's result bit for bit).
     fn libm(self, base: &str) -> TokenStream {
+        if self == RealKind::F32 && base == "sqrt" {
+            return quote!(nav_runtime::math::sqrtf);
+        }
         let name = match self {
             RealKind::F32 => ident(&format!("{base}f")),
             RealKind::F64 => ident(base),
@@ -133,6 +138,10 @@ pub struct EmitSettings {
     pub real: RealKind,
     /// Fuse `a * b + c` into `libm::fma` where the product has a single use.
     pub fma: bool,
+    /// Take `sin` and `cos` of an `inputs` field through a memo on the filter
+    /// (`nav_runtime::math::SinCosMemo`, field `sin_cos_<input>`): only for methods that
+    /// take `&mut self`.
+    pub memoize_trig: bool,
 }
 
 /// The emitted pieces of one function.
@@ -153,6 +162,8 @@ pub struct EmittedBody {
     pub operations: usize,
     /// Multiply-adds fused.
     pub fused: usize,
+    /// The filter's `SinCosMemo` fields the statements use ([`EmitSettings::memoize_trig`]).
+    pub memos: BTreeSet<String>,
 }
 
 /// How an instruction is printed: as it is, fused into a multiply-add, or not at all.
@@ -422,9 +433,19 @@ pub fn emit(
                         quote!(-#a)
                     }
                     _ => {
-                        let f = settings.real.libm(unary_libm(op));
                         let a = render(arg, false, false)?;
-                        quote!(#f(#a))
+                        match trig_memo(op, arg, reads, settings) {
+                            Some((field, part)) => {
+                                let memo = ident(&field);
+                                body.memos.insert(field);
+                                let part = proc_macro2::Literal::usize_unsuffixed(part);
+                                quote!(self.#memo.of(#a).#part)
+                            }
+                            None => {
+                                let f = settings.real.libm(unary_libm(op));
+                                quote!(#f(#a))
+                            }
+                        }
                     }
                 },
                 Instruction::Binary { op, lhs, rhs } => {
@@ -484,6 +505,27 @@ pub fn emit(
         });
     }
     Ok(body)
+}
+
+/// The memo field and tuple index for `op(arg)` when it goes through a `SinCosMemo`: `sin`
+/// or `cos` of an `inputs` field, with [`EmitSettings::memoize_trig`].
+fn trig_memo(
+    op: UnaryOp,
+    arg: Operand,
+    reads: &[InputRead],
+    settings: EmitSettings,
+) -> Option<(String, usize)> {
+    let part = match op {
+        UnaryOp::Sin => 0,
+        UnaryOp::Cos => 1,
+        _ => return None,
+    };
+    let Operand::Input(i) = arg else {
+        return None;
+    };
+    let read = reads.get(i as usize)?;
+    (settings.memoize_trig && read.holder == "inputs" && !read.direct)
+        .then(|| (format!("sin_cos_{}", read.local), part))
 }
 
 /// The libm base name of a unary function.
@@ -558,6 +600,7 @@ mod tests {
         let fused = EmitSettings {
             real: RealKind::F64,
             fma: true,
+            memoize_trig: false,
         };
         let body = emit(&single, &reads(&single), &[true], &HashMap::new(), fused).unwrap();
         assert_eq!(body.fused, 1);
@@ -582,6 +625,7 @@ mod tests {
         let plain = EmitSettings {
             real: RealKind::F32,
             fma: false,
+            memoize_trig: false,
         };
         let body = emit(&single, &reads(&single), &[true], &HashMap::new(), plain).unwrap();
         assert_eq!(body.fused, 0);
@@ -601,6 +645,7 @@ mod tests {
         let settings = EmitSettings {
             real: RealKind::F32,
             fma: true,
+            memoize_trig: false,
         };
         let p = Program::new(&g, &vars, &[("f".into(), left)]).unwrap();
         let t = text(&emit(&p, &reads(&p), &[true], &HashMap::new(), settings).unwrap());
@@ -623,6 +668,7 @@ mod tests {
         let settings = EmitSettings {
             real: RealKind::F64,
             fma: false,
+            memoize_trig: false,
         };
         let body = emit(&p, &reads(&p), &[true, false], &HashMap::new(), settings).unwrap();
         let t = text(&body);
@@ -657,6 +703,7 @@ mod tests {
         let settings = EmitSettings {
             real: RealKind::F64,
             fma: false,
+            memoize_trig: false,
         };
         let body = emit(&p, &reads(&p), &[false, true], &overrides, settings).unwrap();
         let t = text(&body);

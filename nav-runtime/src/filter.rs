@@ -72,6 +72,11 @@ pub trait ErrorStateFilter {
     fn covariance(&self, i: usize, j: usize) -> Option<Self::Real>;
     /// Zero the whole error state (after closed-loop correction of everything it estimates).
     fn reset_state(&mut self);
+    /// Completes the stored error state: a filter that holds part of its state step (a
+    /// generated compact filter's block of grouped updates, `packed::Pending::settle`) adds it
+    /// now, once, so that the reads that follow are plain. Reads are right without it; the
+    /// closed loop calls it before reading everything. The provided default does nothing.
+    fn settle_state(&mut self) {}
 }
 
 /// Filters whose model contains the source's 19-state INS error block: their estimate can be
@@ -113,6 +118,18 @@ pub trait InsErrorFilter: ErrorStateFilter {
     fn vertical_errors(&self) -> (Self::Real, Self::Real) {
         (Self::Real::ZERO, Self::Real::ZERO)
     }
+    /// The horizontal position and velocity errors of [`Self::ins_correction`] alone (east,
+    /// north m; east, north m/s): what a GNSS prediction at the current estimate needs. The
+    /// provided default reads them from `ins_correction`; generated filters read just those.
+    fn horizontal_errors(&self) -> [Self::Real; 4] {
+        let c = self.ins_correction();
+        [
+            c.position_east,
+            c.position_north,
+            c.velocity_east,
+            c.velocity_north,
+        ]
+    }
 }
 
 /// Filters with GNSS receiver-clock states and pseudorange / pseudorange-rate updates.
@@ -120,7 +137,8 @@ pub trait GnssFilter: ErrorStateFilter {
     /// Update with one pseudorange. `r_sat` is the satellite position (ECEF, relative to the
     /// same origin as the INS position in the inputs); `innovation` is the measured minus the
     /// predicted pseudorange, predicted in f64 by [`crate::gnss`] (an f32 filter could not
-    /// form a 2e7 m difference accurately).
+    /// form a 2e7 m difference accurately) at the current estimate: the nominal corrected by
+    /// the error state (the nominal itself after the closed loop zeroed it).
     fn update_pseudorange(
         &mut self,
         inputs: &Self::Inputs,

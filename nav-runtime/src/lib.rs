@@ -6,7 +6,8 @@
 //! crates depend only on this crate (and `libm`).
 // no_std unless the `std` feature is on; unit tests always have std (for printing figures).
 #![cfg_attr(not(any(feature = "std", test)), no_std)]
-#![forbid(unsafe_code)]
+// Unsafe code is denied except one audited FPU instruction (`math::sqrtf`).
+#![deny(unsafe_code)]
 #![warn(missing_docs)]
 
 /// `impl From<Source> for Target` wrapping each source error in its variant:

@@ -27,6 +27,9 @@ pub trait Real:
     fn from_f64(v: f64) -> Self;
     /// Widen to `f64`.
     fn to_f64(self) -> f64;
+    /// The IEEE 754 bits (of an `f32` in the low 32): equal bits, the same value, told apart
+    /// from `0.0 == -0.0`.
+    fn bits(self) -> u64;
     /// Square root.
     fn sqrt(self) -> Self;
     /// Sine.
@@ -55,8 +58,95 @@ pub trait Real:
     fn ln(self) -> Self;
 }
 
+/// Single-precision square root: the FPU's `vsqrt.f32` on Arm targets with hardware floating
+/// point (the `eabihf` ones: Cortex-M4F, M7), `libm` elsewhere. Both are correctly rounded
+/// (IEEE 754), so they give the same bits; libm's is integer arithmetic, some 50 instructions
+/// per call on a Cortex-M7 (a few thousand per filter cycle), and no stable `core` function
+/// reaches the instruction. Generated filters call it for every `sqrt` in single precision.
+#[inline]
+pub fn sqrtf(x: f32) -> f32 {
+    #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+    {
+        let root: u32;
+        // SAFETY: register-only FPU instructions (no memory, stack or flags touched); every
+        // eabihf Arm target has a VFP unit with VSQRT. The operands go through core registers
+        // because the `sreg` class needs the `vfp2` feature, which single-precision FPUs
+        // (Cortex-M4F) lack; s15 is declared clobbered.
+        #[allow(unsafe_code)]
+        unsafe {
+            core::arch::asm!(
+                "vmov s15, {x}",
+                "vsqrt.f32 s15, s15",
+                "vmov {root}, s15",
+                x = in(reg) x.to_bits(),
+                root = lateout(reg) root,
+                out("s15") _,
+                options(pure, nomem, nostack, preserves_flags),
+            );
+        }
+        f32::from_bits(root)
+    }
+    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    {
+        libm::sqrtf(x)
+    }
+}
+
+/// `sin` and `cos` of the last angle asked for. A generated filter keeps one per input angle
+/// (latitude, longitude) that its updates take the sine and cosine of: every update of a GNSS
+/// epoch gets the same inputs, and each `sin`/`cos` in libm is some 30 instructions on a
+/// Cortex-M. The values are libm's, bit for bit. It is a cache, so equality ignores it (a
+/// rejected update that filled it changed nothing else).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SinCosMemo<T> {
+    angle: u64,
+    sin: T,
+    cos: T,
+    filled: bool,
+}
+
+impl<T: Real> SinCosMemo<T> {
+    /// An empty memo.
+    pub const fn new() -> Self {
+        Self {
+            angle: 0,
+            sin: T::ZERO,
+            cos: T::ZERO,
+            filled: false,
+        }
+    }
+
+    /// `(sin angle, cos angle)`, from the memo when it holds this angle (the same bits).
+    #[inline]
+    pub fn of(&mut self, angle: T) -> (T, T) {
+        let bits = angle.bits();
+        if !(self.filled && self.angle == bits) {
+            self.fill(angle, bits);
+        }
+        (self.sin, self.cos)
+    }
+
+    /// Out of line: inlined at every use, libm's `sin` and `cos` would cost flash in each.
+    #[cold]
+    #[inline(never)]
+    fn fill(&mut self, angle: T, bits: u64) {
+        *self = Self {
+            angle: bits,
+            sin: angle.sin(),
+            cos: angle.cos(),
+            filled: true,
+        };
+    }
+}
+
+impl<T> PartialEq for SinCosMemo<T> {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
 macro_rules! impl_real {
-    ($t:ty, $sqrt:ident, $sin:ident, $cos:ident, $tan:ident, $asin:ident, $acos:ident, $atan:ident, $atan2:ident, $fabs:ident, $pow:ident, $exp:ident, $log:ident) => {
+    ($t:ty, $sqrt:path, $sin:ident, $cos:ident, $tan:ident, $asin:ident, $acos:ident, $atan:ident, $atan2:ident, $fabs:ident, $pow:ident, $exp:ident, $log:ident) => {
         impl Real for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -69,8 +159,12 @@ macro_rules! impl_real {
                 self as f64
             }
             #[inline]
+            fn bits(self) -> u64 {
+                u64::from(self.to_bits())
+            }
+            #[inline]
             fn sqrt(self) -> Self {
-                libm::$sqrt(self)
+                $sqrt(self)
             }
             #[inline]
             fn sin(self) -> Self {
@@ -124,7 +218,21 @@ macro_rules! impl_real {
     };
 }
 
-impl_real!(f64, sqrt, sin, cos, tan, asin, acos, atan, atan2, fabs, pow, exp, log);
+impl_real!(
+    f64,
+    libm::sqrt,
+    sin,
+    cos,
+    tan,
+    asin,
+    acos,
+    atan,
+    atan2,
+    fabs,
+    pow,
+    exp,
+    log
+);
 impl_real!(f32, sqrtf, sinf, cosf, tanf, asinf, acosf, atanf, atan2f, fabsf, powf, expf, logf);
 
 /// A 3-vector.
@@ -366,6 +474,19 @@ mod tests {
         let a = Vec3::new(1.0, -2.0, 0.5);
         let b = Vec3::new(0.3, 4.0, -1.0);
         assert_eq!(Mat3::skew(a) * b, a.cross(b));
+    }
+
+    #[test]
+    fn the_sin_cos_memo_gives_libm_values_of_the_angle_asked_for() {
+        let mut memo = SinCosMemo::<f32>::new();
+        for angle in [0.7f32, 0.7, -1.3, 0.0, -0.0, 0.7, f32::NAN, 3.0e4] {
+            let (s, c) = memo.of(angle);
+            assert_eq!(s.to_bits(), libm::sinf(angle).to_bits(), "sin {angle}");
+            assert_eq!(c.to_bits(), libm::cosf(angle).to_bits(), "cos {angle}");
+        }
+        let mut other = SinCosMemo::<f32>::new();
+        other.of(2.0);
+        assert!(memo == other, "a cache: equality ignores it");
     }
 
     #[test]

@@ -4,15 +4,21 @@
 //! every estimate into the nominal solution. It is the glue a firmware, the simulator and the
 //! replay all run, so that they run the same thing.
 //!
-//! Closed loop after every accepted update: the INS errors go into the INS and its sensor
-//! compensation, the clock errors into the nominal clock, the landmark errors into the slot
-//! references, and the filter's error state is zeroed. The next measurement is then predicted
-//! from the corrected nominal, so the innovation the filter gets is always relative to a zero
-//! error state (which is what the generated innovation-form updates assume).
+//! Closed loop after every accepted landmark update and after every GNSS epoch: the INS
+//! errors go into the INS and its sensor compensation, the clock errors into the nominal clock,
+//! the landmark errors into the slot references, and the filter's error state is zeroed. The
+//! next measurement is then predicted from the corrected nominal. Within a GNSS epoch the
+//! loop is closed once, after the epoch: each satellite is predicted at the current estimate
+//! (the nominal's receiver corrected by the filter's position, velocity and clock errors, as
+//! the feedback would correct it), so the innovation the filter gets is relative to its
+//! current error state (which is what the generated innovation-form updates assume), and the
+//! epoch's updates need not read, feed back and zero the whole error state after each
+//! satellite (a compact filter holds the epoch's state step in 6 numbers until then).
 
 use crate::filter::{FilterError, GnssFilter, InsErrorFilter, LandmarkFilter, NavSnapshot};
 use crate::geodesy::{
-    ecef_to_enu, enu_to_ecef, geodetic_to_ecef, normal_gravity, GeodesyError, Geodetic,
+    ecef_to_enu, enu_to_ecef, geodetic_to_ecef, meridian_radius, normal_gravity,
+    prime_vertical_radius, GeodesyError, Geodetic,
 };
 use crate::gnss::{
     predict_measurement, GnssError, PredictionConfig, ReceiverEpoch, SatelliteState,
@@ -481,6 +487,7 @@ where
 
     /// Moves every estimate into the nominal solution and zeroes the filter's error state.
     fn close_loop(&mut self) -> Result<(), NavError> {
+        self.filter.settle_state();
         let c = self.filter.ins_correction();
         let v = |x: Vec3<F::Real>| Vec3::new(x.x.to_f64(), x.y.to_f64(), x.z.to_f64());
         let correction = Correction {
@@ -520,7 +527,8 @@ where
 
     /// One GNSS epoch (every satellite's state at its transmit time): fault detection and
     /// exclusion over the residuals, then one pseudorange (and rate) update per usable
-    /// satellite, each predicted from the nominal corrected by the ones before.
+    /// satellite, each predicted at the estimate the ones before left (the nominal corrected by
+    /// the filter's errors), and the loop closed once after the epoch.
     pub fn gnss(&mut self, observations: &[GnssObservation]) -> Result<GnssReport, NavError> {
         if observations.len() > MAX_SATELLITES {
             return Err(NavError::TooMany);
@@ -559,6 +567,11 @@ where
             None
         };
         report.fault_detected = fde.is_some_and(|r| r.fault_detected);
+        // One feedback after the epoch: each satellite is predicted at the current estimate
+        // (the nominal corrected by what the epoch's updates so far estimated, as the closed
+        // loop would correct it), and the filter's inputs stay the epoch's nominal.
+        let inputs = F::Inputs::from(&self.filter_snapshot()?);
+        let mut accepted_any = false;
         for (j, &k) in which[..report.predicted].iter().enumerate() {
             let obs = &observations[k];
             if fde.is_some_and(|r| !r.usable(j)) {
@@ -566,12 +579,10 @@ where
                 report.excluded_prns |= prn_bit(obs.satellite.prn);
                 continue;
             }
-            let (rx, _, _) = self.receiver()?;
+            let rx = self.receiver_at_estimate()?;
             let p = predict_measurement(&rx, &obs.satellite, &self.config.prediction)?;
             let r_sat = rx.position_ecef_m + p.line_of_sight_ecef.scale(p.geometric_range_m)
                 - self.config.origin_ecef;
-            let snap = self.filter_snapshot()?;
-            let inputs = F::Inputs::from(&snap);
             let r_sat = r_sat.to_array().map(real);
             let o = self.filter.update_pseudorange(
                 &inputs,
@@ -580,16 +591,14 @@ where
             )?;
             if o.accepted {
                 report.accepted += 1;
-                self.close_loop()?;
+                accepted_any = true;
             } else {
                 report.rejected += 1;
                 report.rejected_prns |= prn_bit(obs.satellite.prn);
             }
             if let Some(rate) = obs.pseudorange_rate_mps {
-                let (rx, _, _) = self.receiver()?;
+                let rx = self.receiver_at_estimate()?;
                 let p = predict_measurement(&rx, &obs.satellite, &self.config.prediction)?;
-                let snap = self.filter_snapshot()?;
-                let inputs = F::Inputs::from(&snap);
                 let v_sat = obs.satellite.velocity_ecef_mps.to_array().map(real);
                 let o = self.filter.update_pseudorange_rate(
                     &inputs,
@@ -597,12 +606,48 @@ where
                     v_sat,
                     real(rate - p.pseudorange_rate_mps),
                 )?;
-                if o.accepted {
-                    self.close_loop()?;
-                }
+                accepted_any |= o.accepted;
             }
         }
+        if accepted_any {
+            self.close_loop()?;
+        }
         Ok(report)
+    }
+
+    /// The receiver at the current estimate: the nominal corrected by the filter's position,
+    /// velocity and clock errors the way [`Self::close_loop`] would correct it, nothing
+    /// corrected (the same receiver as the nominal's after the closed loop).
+    fn receiver_at_estimate(&self) -> Result<ReceiverEpoch, NavError> {
+        let s = self.ins.solution();
+        let [de, dn, dve, dvn] = self.filter.horizontal_errors().map(|v| v.to_f64());
+        let (dh, dvu) = if F::VERTICAL_CHANNEL {
+            let (dh, dvu) = self.filter.vertical_errors();
+            (dh.to_f64(), dvu.to_f64())
+        } else {
+            (0.0, 0.0)
+        };
+        let (dclk, dclkd) = self.filter.clock_errors();
+        let latitude = s.latitude - dn / (meridian_radius(s.latitude) + s.height);
+        let longitude =
+            s.longitude - de / ((prime_vertical_radius(s.latitude) + s.height) * s.latitude.cos());
+        let r = geodetic_to_ecef(&Geodetic {
+            latitude_rad: latitude,
+            longitude_rad: longitude,
+            height_m: s.height - dh,
+        })?;
+        let velocity = Vec3::new(
+            s.velocity_enu.x - dve,
+            s.velocity_enu.y - dvn,
+            s.velocity_enu.z - dvu,
+        );
+        let v = enu_to_ecef(velocity, latitude, longitude);
+        Ok(ReceiverEpoch::new(
+            r,
+            v,
+            self.clock.0 - dclk.to_f64(),
+            self.clock.1 - dclkd.to_f64(),
+        )?)
     }
 
     /// The receiver at the nominal: ECEF position and velocity, clock; and its latitude and

@@ -439,7 +439,8 @@ pub struct ScalarMeasurement<'a, T> {
 /// first or asks for the corrected entry ([`Pending::entry`]).
 ///
 /// `G > 0` adds a block for updates over `G` states ([`gated_update_grouped`]): however many
-/// such scalars come in a row, they are held as one rank-`G` term.
+/// such scalars come in a row, they are held as one rank-`G` term, and so is their state step
+/// (the state is then the stored `x` plus that step: [`Pending::state`], [`Pending::settle`]).
 #[derive(Clone, Debug)]
 pub struct Pending<T, const N: usize, const K: usize, const G: usize = 0> {
     /// `at[k]`: term `k`'s vector `a_k` (term-major: the flush and the gain correction run
@@ -521,11 +522,49 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
         p.get(packed_index(N, i, j)).copied().unwrap_or(T::ZERO) - self.correction(i, j)
     }
 
-    /// Applies the held terms to `p` and forgets them.
-    pub fn flush(&mut self, p: &mut [T]) {
-        self.close_group(p);
+    /// Applies the held terms to `p` and forgets them; an open block's state step goes into
+    /// `x` ([`Pending::settle`]).
+    pub fn flush(&mut self, p: &mut [T], x: &mut [T; N]) {
+        self.close_group(p, x);
         self.apply_terms(p);
         self.len = 0;
+    }
+
+    /// Adds the open block's held state step to `x` (the stored state): afterwards `x` is the
+    /// state. A block of grouped updates ([`gated_update_grouped`]) holds its state step in
+    /// its own basis until then; everything that takes `x` here settles it when it needs to.
+    pub fn settle(&mut self, x: &mut [T; N]) {
+        self.group.settle(x);
+    }
+
+    /// `true` when `x` as stored lacks a held state step ([`Pending::settle`]).
+    pub fn holds_state_step(&self) -> bool {
+        self.group.holds_step()
+    }
+
+    /// State `i`: the stored `x[i]` plus the held state step there (zero past the state).
+    pub fn state(&self, x: &[T; N], i: usize) -> T {
+        x.get(i)
+            .copied()
+            .map_or(T::ZERO, |v| v + self.group.step_at(i))
+    }
+
+    /// `h . x` of the state (the stored `x` plus the held state step): the `H x` of an
+    /// innovation `z - h(nominal) - H x`.
+    pub fn dot_state(&self, h: &SparseRow<'_, T>, x: &[T; N]) -> T {
+        h.dot(x) + self.group.step_along(h)
+    }
+
+    /// The state: the stored `x` with the held state step added.
+    pub fn settled(&self, x: &[T; N]) -> [T; N] {
+        let mut out = *x;
+        self.group.add_step(&mut out);
+        out
+    }
+
+    /// Forgets the held state step, for a state that is reset (set to zero) as a whole.
+    pub fn clear_state_step(&mut self) {
+        self.group.clear_step();
     }
 
     /// Applies the held terms to `p` (a copy of the stored covariance, say) and keeps them.
@@ -534,19 +573,20 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
         self.apply_terms(p);
     }
 
-    /// Closes the block of grouped updates: into held terms when it has at most `G`
-    /// components, else applied to `p` at once.
-    fn close_group(&mut self, p: &mut [T]) {
+    /// Closes the block of grouped updates: its state step into `x`, its covariance step into
+    /// held terms when it has at most `G` components, else applied to `p` at once.
+    fn close_group(&mut self, p: &mut [T], x: &mut [T; N]) {
         if !self.group.is_open() {
             return;
         }
+        self.group.settle(x);
         match self.group.as_terms() {
             Some(count) => {
                 // Closed before pushing: `push` closes the block first, and finds it closed.
                 self.group.forget();
                 for k in 0..count {
                     let (ak, sk) = self.group.term(k);
-                    self.push::<1>(p, &[ak], &[sk]);
+                    self.push::<1>(p, x, &[ak], &[sk]);
                 }
             }
             None => {
@@ -602,15 +642,21 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
     }
 
     /// Holds `D` more terms (closing the block first), flushing first when they do not fit.
-    fn push<const D: usize>(&mut self, p: &mut [T], a: &[[T; N]; D], inv_s: &[T; D]) {
-        self.close_group(p);
+    fn push<const D: usize>(
+        &mut self,
+        p: &mut [T],
+        x: &mut [T; N],
+        a: &[[T; N]; D],
+        inv_s: &[T; D],
+    ) {
+        self.close_group(p, x);
         if self.len + D > K {
-            self.flush(p);
+            self.flush(p, x);
         }
         if self.len + D > K {
             // More components than the buffer holds (K < D): apply them now, K at a time.
             for (ak, &sk) in a.iter().zip(inv_s) {
-                self.push::<1>(p, &[*ak], &[sk]);
+                self.push::<1>(p, x, &[*ak], &[sk]);
             }
             return;
         }
@@ -1192,10 +1238,12 @@ fn gate_then_sequence<T: Real, const L: usize, const D: usize>(
 
 /// A gated measurement update of `D` scalar components, applied as sequential scalar updates.
 ///
-/// `innovation` is measured minus predicted at the prior state (`z - h(nominal) - H x`). The
-/// prior innovation covariance `S = H P H^T + R` gives each component's variance and the joint
-/// NIS; when the NIS exceeds `gate` the outcome is returned with `accepted: false` and nothing
-/// changes. Otherwise the components are applied one after another (each with the innovation
+/// `innovation` is measured minus predicted at the prior state (`z - h(nominal) - H x`), with
+/// `x` the state: the stored `x` plus the state step an open block of grouped updates holds
+/// ([`Pending::dot_state`] forms `H x`); an accepted update first adds that step to `x`. The
+/// prior innovation covariance `S = H P H^T + R` gives each component's variance and the
+/// joint NIS; when the NIS exceeds `gate` the outcome is returned with `accepted: false` and
+/// nothing changes. Otherwise the components are applied one after another (each with the innovation
 /// corrected for the state change of the earlier ones), which equals the joint update.
 ///
 /// The covariance step is held in `pending` (see [`Pending`]); `p` is written when that
@@ -1226,15 +1274,24 @@ pub fn gated_update<T: Real, const N: usize, const D: usize, const K: usize, con
     if !a.iter().all(|ak| all_finite(ak)) {
         return Err(FilterError::Diverged);
     }
-    step_state(x, &accepted.products, &innovation, &inv_s, &a)?;
-    pending.push(p, &a, &inv_s);
+    if pending.holds_state_step() {
+        // From the state with the block's step added, into a copy: a failing step changes
+        // nothing.
+        let mut settled = pending.settled(x);
+        step_state(&mut settled, &accepted.products, &innovation, &inv_s, &a)?;
+        *x = settled;
+        pending.clear_state_step();
+    } else {
+        step_state(x, &accepted.products, &innovation, &inv_s, &a)?;
+    }
+    pending.push(p, x, &a, &inv_s);
     // A strong update (one that shrinks its innovation variance by more than
     // 1 / STRONG_UPDATE) is applied at once: the held form subtracts every term from the P
     // stored before them, so its rounding error scales with that P, and after a strong update
     // the true covariance is much smaller than it (in f32 this is visible, e.g. the receiver
     // clock's variance collapsing at the first pseudorange of an epoch).
     if accepted.any_strong(rows) {
-        pending.flush(p);
+        pending.flush(p, x);
     }
     Ok(accepted.outcome(innovation))
 }
@@ -1256,7 +1313,7 @@ impl<T: Real, const R: usize> Transition<'_, T, R> {
     }
 
     /// `x <- Phi x`.
-    pub fn propagate_state<const N: usize>(&self, x: &mut [T; N]) {
+    fn propagate_state<const N: usize>(&self, x: &mut [T; N]) {
         let mut new = [T::ZERO; R];
         for (v, row) in new.iter_mut().zip(&self.phi) {
             *v = row.dot(x);
@@ -1268,15 +1325,23 @@ impl<T: Real, const R: usize> Transition<'_, T, R> {
         }
     }
 
-    /// `P <- Phi P Phi^T` over the packed upper triangle, after applying the pending
-    /// downdates. Entries with neither index among the non-identity rows are untouched (they
-    /// cannot change).
-    pub fn propagate_covariance<const N: usize, const K: usize, const G: usize>(
+    /// `x <- Phi x` and `P <- Phi P Phi^T`, after applying the pending downdates (and the
+    /// held state step, [`Pending::flush`]).
+    pub fn propagate<const N: usize, const K: usize, const G: usize>(
         &self,
         p: &mut [T],
         pending: &mut Pending<T, N, K, G>,
+        x: &mut [T; N],
     ) {
-        pending.flush(p);
+        pending.flush(p, x);
+        self.propagate_state(x);
+        self.propagate_covariance::<N>(p);
+    }
+
+    /// `P <- Phi P Phi^T` over the packed upper triangle of a P without pending downdates.
+    /// Entries with neither index among the non-identity rows are untouched (they cannot
+    /// change).
+    fn propagate_covariance<const N: usize>(&self, p: &mut [T]) {
         // A = Phi_R P (R x N), from the old P, so that P can then be overwritten in place.
         let mut a = [[T::ZERO; N]; R];
         rows_times_covariance(&self.phi, p, &mut a, None);
@@ -1392,7 +1457,7 @@ impl<const M: usize> SlotStates<M> {
         x: &mut [T; N],
         variance: [T; M],
     ) {
-        pending.flush(p);
+        pending.flush(p, x);
         for (s, &var) in variance.iter().enumerate() {
             let i = self.first + s;
             if let Some(xi) = x.get_mut(i) {
@@ -1420,7 +1485,7 @@ impl<const M: usize> SlotStates<M> {
         j: &[SparseRow<'_, T>; M],
         noise: &[[T; M]; M],
     ) {
-        pending.flush(p);
+        pending.flush(p, x);
         let mut jp = [[T::ZERO; N]; M];
         rows_times_covariance(j, p, &mut jp, None);
         let mut xs = [T::ZERO; M];
@@ -1796,7 +1861,8 @@ mod tests {
             ],
         };
         let mut p = pack(&p0);
-        t.propagate_covariance(&mut p, &mut Pending::<f64, N, 1>::new());
+        let mut x = [1.0, 2.0, 3.0, 4.0, 5.0];
+        t.propagate(&mut p, &mut Pending::<f64, N, 1>::new(), &mut x);
         add_entries::<f64, N>(&mut p, &[(1, 1), (1, 3), (4, 4)], &[0.5, 0.1, 0.2]);
         let mut expected = matmul(&matmul(&phi, &p0), &transpose(&phi));
         expected[1][1] += 0.5;
@@ -1805,8 +1871,6 @@ mod tests {
         expected[4][4] += 0.2;
         close(&unpack(&p), &expected);
 
-        let mut x = [1.0, 2.0, 3.0, 4.0, 5.0];
-        t.propagate_state(&mut x);
         let want: Vec<f64> = (0..N)
             .map(|i| {
                 (0..N)
@@ -1902,7 +1966,7 @@ mod tests {
                 assert!((e - want).abs() < 1e-12 * (1.0 + want.abs()));
             }
         }
-        pending.flush(&mut p);
+        pending.flush(&mut p, &mut x);
         assert!(pending.is_empty());
         close(&unpack(&p), &pe);
 
@@ -2066,11 +2130,11 @@ mod tests {
             }
             most_held = most_held.max(pending.len());
             if step == 4 {
-                t.propagate_covariance(&mut p, &mut pending);
+                t.propagate(&mut p, &mut pending, &mut x);
                 assert!(pending.is_empty(), "predict applies the held terms");
             }
         }
-        pending.flush(&mut p);
+        pending.flush(&mut p, &mut x);
         (p, x, most_held)
     }
 

@@ -225,7 +225,7 @@ fn compact_inputs(i: &gen::Inputs) -> compact::Inputs {
 /// full, so both store the same packed triangle in the same order).
 fn compact_filter(f: &gen::Filter) -> compact::Filter {
     assert_eq!(gen::N_COV, compact::N_COV);
-    compact::Filter::from_parts(*f.error_state(), f.packed_covariance())
+    compact::Filter::from_parts(f.error_state(), f.packed_covariance())
 }
 
 fn compact_cycle(s: &Scenario, inputs: &compact::Inputs, f: &mut compact::Filter) {
@@ -276,7 +276,7 @@ impl NalgebraEkf {
         let p = DMatrix::from_fn(n, n, |i, j| gen::cov_index(i, j).map_or(0.0, |k| packed[k]));
         let z = DMatrix::zeros(n, n);
         Self {
-            x: DVector::from_column_slice(filter.error_state()),
+            x: DVector::from_column_slice(&filter.error_state()),
             p,
             fdt: z.clone(),
             phi: z.clone(),

@@ -84,7 +84,7 @@ fn unpack(filter: &gen::Filter) -> DenseState {
     let n = gen::N_STATES;
     let packed = filter.packed_covariance();
     DenseState {
-        x: DVector::from_column_slice(filter.error_state()),
+        x: DVector::from_column_slice(&filter.error_state()),
         p: DMatrix::from_fn(n, n, |i, j| {
             gen::cov_index(i, j)
                 .and_then(|k| packed.get(k).copied())

@@ -64,11 +64,12 @@ impl Cycles {
 
 fn print_tally(name: &str, t: &Tally) {
     hprintln!(
-        "insn {} calls={} mean={} max={}",
+        "insn {} calls={} mean={} max={} min={}",
         name,
         t.calls,
         t.mean(),
-        t.max
+        t.max,
+        t.min
     );
 }
 
@@ -203,6 +204,7 @@ fn report(replay: &Replay<'_, Timed<filter::Filter>, NoMap, SLOTS>, cycles: &Cyc
     print_tally("landmark", &t.landmark);
     print_tally("rejected_update", &t.rejected);
     print_tally("landmark_init", &t.landmark_init);
+    print_tally("settle", &t.settle);
     print_tally("cycle", &cycles.all);
     print_tally("cycle_with_gnss", &cycles.with_gnss);
     hprintln!("insn run total={}", run);

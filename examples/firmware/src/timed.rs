@@ -18,10 +18,17 @@ pub struct Tally {
     pub total: u64,
     /// Largest single call.
     pub max: u64,
+    /// Smallest single call (0 without calls).
+    pub min: u64,
 }
 
 impl Tally {
     fn add(&mut self, instructions: u64) {
+        self.min = if self.calls == 0 {
+            instructions
+        } else {
+            self.min.min(instructions)
+        };
         self.calls += 1;
         self.total += instructions;
         self.max = self.max.max(instructions);
@@ -48,6 +55,8 @@ pub struct FilterTallies {
     pub rejected: Tally,
     /// Map-building landmark initialisations.
     pub landmark_init: Tally,
+    /// The closed loop's `settle_state` (adding a held state step before the state is read).
+    pub settle: Tally,
 }
 
 /// `F` with instruction tallies; ticks are converted with `instructions_per_tick`.
@@ -116,6 +125,10 @@ impl<F: ErrorStateFilter> ErrorStateFilter for Timed<F> {
     fn reset_state(&mut self) {
         self.inner.reset_state();
     }
+    fn settle_state(&mut self) {
+        let ((), n) = self.time(|f| f.settle_state());
+        self.tallies.settle.add(n);
+    }
 }
 
 impl<F: InsErrorFilter> InsErrorFilter for Timed<F> {
@@ -124,6 +137,9 @@ impl<F: InsErrorFilter> InsErrorFilter for Timed<F> {
     }
     fn reset_ins_errors(&mut self) {
         self.inner.reset_ins_errors();
+    }
+    fn horizontal_errors(&self) -> [Self::Real; 4] {
+        self.inner.horizontal_errors()
     }
 }
 

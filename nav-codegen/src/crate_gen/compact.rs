@@ -14,7 +14,7 @@ use proc_macro2::TokenStream;
 use quote::quote;
 
 use super::Gen;
-use crate::emit::{emit, EmittedBody};
+use crate::emit::{emit, EmitSettings, EmittedBody};
 use crate::layout::CovLayout;
 use crate::names::{doc_text, ident, lit, upper};
 use crate::CodegenError;
@@ -248,13 +248,16 @@ impl Gen<'_> {
             .map(|input| self.read_of(&f, &input.name))
             .collect::<Result<Vec<_>, _>>()?;
         let keep_flags: Vec<bool> = program.outputs.iter().map(|o| keep(&o.name)).collect();
-        let body = emit(
-            program,
-            &reads,
-            &keep_flags,
-            &Default::default(),
-            self.settings,
-        )?;
+        // Every compact method takes `&mut self`: sines and cosines of inputs go through
+        // the filter's memos.
+        let settings = EmitSettings {
+            memoize_trig: true,
+            ..self.settings
+        };
+        let body = emit(program, &reads, &keep_flags, &Default::default(), settings)?;
+        self.trig_memos
+            .borrow_mut()
+            .extend(body.memos.iter().cloned());
         let mut values = BTreeMap::new();
         for (o, v) in program.outputs.iter().zip(&body.outputs) {
             if let Some(v) = v {
@@ -509,8 +512,11 @@ impl Gen<'_> {
             if innovation_form {
                 innovations.push(quote!(innovation[#kk]));
             } else {
+                // `H x` of the state: the stored x and the state step a block of grouped
+                // updates holds (`packed::Pending::dot_state`).
                 let pred = Self::value(&values, name, &format!("pred.{k}"))?;
-                innovations.push(quote!(z[#kk] - #pred - rows[#kk].h.dot(&self.x)));
+                innovations
+                    .push(quote!(z[#kk] - #pred - self.pending.dot_state(&rows[#kk].h, &self.x)));
             }
         }
         let gate = ident(&upper(&m.name));
@@ -645,7 +651,7 @@ impl Gen<'_> {
                 if !(#phi_finite && qd.iter().all(|v| v.is_finite())) {
                     return Err(FilterError::Diverged);
                 }
-                self.pending.flush(&mut self.p);
+                self.pending.flush(&mut self.p, &mut self.x);
                 #propagation
                 #(#qd_adds)*
             };
@@ -670,8 +676,7 @@ impl Gen<'_> {
                 if !(transition.is_finite() && qd.iter().all(|v| v.is_finite())) {
                     return Err(FilterError::Diverged);
                 }
-                transition.propagate_state(&mut self.x);
-                transition.propagate_covariance(&mut self.p, &mut self.pending);
+                transition.propagate(&mut self.p, &mut self.pending, &mut self.x);
                 packed::add_entries::<#real, N_STATES>(&mut self.p, &[#(#qd_entries),*], &qd);
             };
             ("Propagates the error state and the covariance over `dt` seconds (`0 < dt <= MAX_DT`): `x <- Phi x`, `P <- Phi P Phi^T + Qd`, with Phi and Qd from the model and the covariance algebra in `nav_runtime::packed`.", code)

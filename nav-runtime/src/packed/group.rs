@@ -12,6 +12,8 @@
 //! - `h P h^T = (A h_B) . (h_B - W A h_B)`.
 //!
 //! Sixteen scalars over six states then cost six rank-one passes over P instead of sixteen.
+//! The state step is held the same way: the state is `x + C u`, `u` of size `|B|`, so an
+//! update does not touch the `N` states either.
 //! The block is exact: it is the same sequence of gated scalar updates, only the covariance
 //! step is written in the basis `C`. Any other update, a predict or a slot operation closes
 //! the block first ([`Pending`] does it): into ordinary held terms when it has at most `|B|`
@@ -20,8 +22,9 @@
 //! strong update applies it at once, as it does them.
 
 use super::{
-    all_finite, correct_by_terms, gate_then_sequence, gated_update, same_columns, step_state,
-    subtract_from_triangle, subtract_terms, unpack_column, Pending, ScalarMeasurement, SparseRow,
+    all_finite, correct_by_terms, gate_then_sequence, gated_update, same_columns,
+    scaled_innovations, subtract_from_triangle, subtract_terms, unpack_column, Pending,
+    ScalarMeasurement, SparseRow,
 };
 use crate::filter::{FilterError, Outcome};
 use crate::math::Real;
@@ -46,6 +49,10 @@ pub(super) struct Group<T, const N: usize, const G: usize> {
     inv_s: [T; G],
     /// Components accepted into the block.
     count: usize,
+    /// The block's state step in basis coordinates: while the block is open the state is
+    /// `x + C u`, `x` as stored ([`Group::settle`] adds `C u` to it). Every gain of the block
+    /// is `C v_k`, so its updates add to `u` (`|B|` values) instead of to `x` (`N` values).
+    u: [T; G],
 }
 
 impl<T: PartialEq, const N: usize, const G: usize> PartialEq for Group<T, N, G> {
@@ -57,7 +64,8 @@ impl<T: PartialEq, const N: usize, const G: usize> PartialEq for Group<T, N, G> 
                     && self.w == other.w
                     && self.v == other.v
                     && self.inv_s == other.inv_s
-                    && self.count == other.count))
+                    && self.count == other.count
+                    && self.u == other.u))
     }
 }
 
@@ -72,6 +80,7 @@ impl<T: Real, const N: usize, const G: usize> Group<T, N, G> {
             v: [[T::ZERO; G]; G],
             inv_s: [T::ZERO; G],
             count: 0,
+            u: [T::ZERO; G],
         }
     }
 
@@ -139,9 +148,55 @@ impl<T: Real, const N: usize, const G: usize> Group<T, N, G> {
     }
 
     /// Marks the block closed (its contents stay readable until the next block's columns are
-    /// loaded, [`Pending::load_columns`]).
+    /// loaded, [`Pending::load_columns`]). Its state step must have been settled first
+    /// ([`Group::settle`]), or dropped with the state ([`Group::clear_step`]).
     pub(super) fn forget(&mut self) {
         self.open = false;
+    }
+
+    /// `true` when the block holds a state step not yet in `x`.
+    pub(super) fn holds_step(&self) -> bool {
+        self.open && self.u.iter().any(|&v| v != T::ZERO)
+    }
+
+    /// `x <- x + C u`: the block's state step into the stored state.
+    pub(super) fn settle(&mut self, x: &mut [T; N]) {
+        self.add_step(x);
+        self.u = [T::ZERO; G];
+    }
+
+    /// `x <- x + C u`, the step kept.
+    pub(super) fn add_step(&self, x: &mut [T; N]) {
+        if self.holds_step() {
+            subtract_columns(x, 0, &self.c, &self.u.map(|v| -v));
+        }
+    }
+
+    /// Forgets the block's state step (the state was reset: there is nothing to add it to).
+    pub(super) fn clear_step(&mut self) {
+        self.u = [T::ZERO; G];
+    }
+
+    /// `(C u)_i`: what the block's state step adds to state `i`.
+    pub(super) fn step_at(&self, i: usize) -> T {
+        if !self.open {
+            return T::ZERO;
+        }
+        let ci = self
+            .c
+            .each_ref()
+            .map(|ca| ca.get(i).copied().unwrap_or(T::ZERO));
+        dot(&ci, &self.u)
+    }
+
+    /// `h . (C u)`, computed column by column (`h . c_a`): what the block's state step adds to
+    /// `h . x`.
+    pub(super) fn step_along(&self, h: &SparseRow<'_, T>) -> T {
+        if !self.holds_step() {
+            return T::ZERO;
+        }
+        let cth = self.c.each_ref().map(|ca| h.dot(ca));
+        dot(&cth, &self.u)
     }
 
     /// Opens the block on `basis`, `c` holding the covariance's columns there
@@ -153,6 +208,7 @@ impl<T: Real, const N: usize, const G: usize> Group<T, N, G> {
         self.v = [[T::ZERO; G]; G];
         self.inv_s = [T::ZERO; G];
         self.count = 0;
+        self.u = [T::ZERO; G];
     }
 
     /// Components the block holds.
@@ -267,6 +323,12 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
 /// predict or a slot operation closes it. A row with a column outside `basis`, or a block open
 /// over other states, takes the ordinary path.
 ///
+/// The state step is held in the block too: every gain is `C v_k`, so the block adds
+/// `sum_k c_k v_k` to its `u` (`|B|` values) and the state is `x + C u` until something
+/// settles it ([`Pending::settle`]: a flush, a predict, any other update, a slot operation, or
+/// the caller before reading everything). `innovation` is taken at the state, as for
+/// [`gated_update`] ([`Pending::dot_state`]).
+///
 /// Errors and rejections change nothing, as for [`gated_update`].
 pub fn gated_update_grouped<
     T: Real,
@@ -304,12 +366,13 @@ pub fn gated_update_grouped<
     } else {
         pending.group.w
     };
-    // A = P[B, B] at the start of the block; ah_k = A h_k (so that h_k . (C u) = ah_k . u),
-    // v_k = h_k - W ah_k (so that P h_k^T = C v_k).
+    // A = P[B, B] at the start of the block; ah_k = A h_k, v_k = h_k - W ah_k (so that
+    // P h_k^T = C v_k).
     let a = c
         .each_ref()
         .map(|ca| basis.map(|b| ca.get(usize::from(b)).copied().unwrap_or(T::ZERO)));
     let ah = hb.each_ref().map(|h| mat_vec(&a, h));
+    let u = if fresh { [T::ZERO; G] } else { pending.group.u };
     let mut v = [[T::ZERO; G]; D];
     for ((vk, hk), ahk) in v.iter_mut().zip(&hb).zip(&ah) {
         let wah = mat_vec(&w, ahk);
@@ -327,20 +390,30 @@ pub fn gated_update_grouped<
     if !v.iter().all(|vk| all_finite(vk)) {
         return Err(FilterError::Diverged);
     }
-    let gains = v.each_ref().map(|vk| combine(c, vk));
-    step_state(x, &accepted.products, &innovation, &inv_s, &gains)?;
+    // The state step: the gains are C v_k, so it is C (sum_k c_k v_k), held as u.
+    let scaled = scaled_innovations(&accepted.products, &innovation, &inv_s);
+    let mut new_u = u;
+    for (vk, &ck) in v.iter().zip(&scaled) {
+        for (ua, &va) in new_u.iter_mut().zip(vk) {
+            *ua += va * ck;
+        }
+    }
+    if !all_finite(&new_u) {
+        return Err(FilterError::Diverged);
+    }
     if fresh {
         pending.group.begin(basis);
     }
     for (vk, &sk) in v.iter().zip(&inv_s) {
         pending.group.add(vk, sk);
     }
+    pending.group.u = new_u;
     // A strong update is applied at once, as in `gated_update`; so is a block of `K`
     // components, the most the held terms would take before a flush (each component
     // subtracts from the covariance the block began with, and its rounding grows with their
     // number as it does for the held terms).
     if accepted.any_strong(rows) || pending.group.count() >= K {
-        pending.flush(p);
+        pending.flush(p, x);
     }
     Ok(accepted.outcome(innovation))
 }
@@ -361,8 +434,20 @@ mod tests {
         }
     }
 
+    /// The innovations of measurements `z` (minus the nominal prediction) at the state, as a
+    /// generated filter forms them: `z - H x`.
+    fn innovations<const D: usize, const K: usize>(
+        rows: &[ScalarMeasurement<'_, f64>; D],
+        pending: &Pending<f64, N, K, 3>,
+        x: &[f64; N],
+        z: [f64; D],
+    ) -> [f64; D] {
+        core::array::from_fn(|k| z[k] - pending.dot_state(&rows[k].h, x))
+    }
+
     /// What a run of [`sequence`] ends with: the covariance (flushed), the state, each
-    /// update's (accepted, NIS), and entry (0, 3) read through the buffer after each step.
+    /// update's (accepted, NIS), and entry (0, 3) and states 2, 4 and 1 read through the
+    /// buffer after each step.
     type Run = (Vec<f64>, [f64; N], Vec<(bool, f64)>, Vec<f64>);
 
     /// The same sequence of updates over the basis (one- and two-component, one rejected),
@@ -397,44 +482,53 @@ mod tests {
             let y = 0.07 * step as f64 - 0.5;
             let (p, pending, x) = (&mut p, &mut pending, &mut x);
             let out = if step % every == every - 1 {
-                let o = gated_update(p, pending, x, &other, [y], 1e9).expect("other");
+                let y = innovations(&other, pending, x, [y]);
+                let o = gated_update(p, pending, x, &other, y, 1e9).expect("other");
                 (o.accepted, o.nis)
             } else if step == 13 {
-                t.propagate_covariance(p, pending);
+                t.propagate(p, pending, x);
                 assert!(pending.is_empty(), "predict applies everything held");
                 (true, 0.0)
             } else if step % 5 == 3 {
                 // Far outside its gate: rejected, nothing changes.
+                let y = innovations(&one, pending, x, [1e4]);
                 let o = if grouped {
-                    gated_update_grouped(p, pending, x, &one, [1e4], 9.0, &BASIS)
+                    gated_update_grouped(p, pending, x, &one, y, 9.0, &BASIS)
                 } else {
-                    gated_update(p, pending, x, &one, [1e4], 9.0)
+                    gated_update(p, pending, x, &one, y, 9.0)
                 }
                 .expect("rejected");
                 (o.accepted, o.nis)
             } else if step % 4 == 2 {
+                let y = innovations(&two, pending, x, [y, 0.5 * y]);
                 let o = if grouped {
-                    gated_update_grouped(p, pending, x, &two, [y, 0.5 * y], 1e9, &BASIS)
+                    gated_update_grouped(p, pending, x, &two, y, 1e9, &BASIS)
                 } else {
-                    gated_update(p, pending, x, &two, [y, 0.5 * y], 1e9)
+                    gated_update(p, pending, x, &two, y, 1e9)
                 }
                 .expect("two");
                 (o.accepted, o.nis)
             } else {
+                let y = innovations(&one, pending, x, [y]);
                 let o = if grouped {
-                    gated_update_grouped(p, pending, x, &one, [y], 1e9, &BASIS)
+                    gated_update_grouped(p, pending, x, &one, y, 1e9, &BASIS)
                 } else {
-                    gated_update(p, pending, x, &one, [y], 1e9)
+                    gated_update(p, pending, x, &one, y, 1e9)
                 }
                 .expect("one");
                 (o.accepted, o.nis)
             };
             outcomes.push(out);
+            // Read through the buffer: a covariance entry, and states outside (2, 4) and
+            // inside (1) the basis with the held state step.
             entries.push(pending.entry(p, 0, 3));
+            entries.push(pending.state(x, 2));
+            let settled = pending.settled(x);
+            entries.extend([settled[4], settled[1]]);
         }
         let mut copy = p.clone();
         pending.apply(&mut copy);
-        pending.flush(&mut p);
+        pending.flush(&mut p, &mut x);
         close(&unpack(&copy), &unpack(&p));
         (p, x, outcomes, entries)
     }
@@ -459,7 +553,7 @@ mod tests {
         for (k, (&ea, &eb)) in a.3.iter().zip(&b.3).enumerate() {
             assert!(
                 (ea - eb).abs() < 1e-12 * (1.0 + eb.abs()),
-                "step {k}: P(0, 3)"
+                "read {k}: P(0, 3) or a state"
             );
         }
     }
@@ -511,11 +605,19 @@ mod tests {
                 .expect("accepted");
             assert!(out.accepted && pending.holds_group());
         }
-        // A row outside the basis takes the ordinary path (which closes the block).
+        // A rejected update on the ordinary path leaves the held state step held.
         let other = [row(&[2], &[1.0], 5.0)];
+        assert!(pending.holds_state_step());
+        let before = (p.clone(), x, pending.clone());
+        let out = gated_update(&mut p, &mut pending, &mut x, &other, [1e4], 9.0).expect("gated");
+        assert!(!out.accepted);
+        assert!(before == (p.clone(), x, pending.clone()), "nothing changed");
+        // A row outside the basis takes the ordinary path (which closes the block, its state
+        // step settled into x).
         let out = gated_update_grouped(&mut p, &mut pending, &mut x, &other, [0.1], 9.0, &BASIS)
             .expect("other");
         assert!(out.accepted && !pending.holds_group());
+        assert!(!pending.holds_state_step(), "the block's step is in x");
         assert_eq!(
             pending.len(),
             3,
