@@ -110,10 +110,13 @@ ram_of() {
     held=$(sed -n 's/^pub const HELD_DOWNDATES: usize = \([0-9]*\);/\1/p' "$lib")
     grouped=$(sed -n 's/^pub const N_GROUPED: usize = \([0-9]*\);/\1/p' "$lib")
     if [ -n "$held" ]; then
-        # + the block of grouped updates: columns, W, gain vectors, 1/s, indices, count, flag;
-        # + the scratch block of 8 columns (nav_runtime's TERM_GROUP on these ARM targets).
-        local g=${grouped:-0}
-        echo $(((n + ncov + held * n + held + g * n + 2 * g * g + g + 8 * n) * bytes + 4 + 2 * g + 4 + 1))
+        # + the block of grouped updates: columns, W, gain vectors, 1/s, state step, indices,
+        # count, flag; + the scratch block of 8 columns (nav_runtime's TERM_GROUP on these ARM
+        # targets); + the sine and cosine memos (u64 angle, two values, a flag: padded to 8).
+        local g=${grouped:-0} memos memo
+        memos=$(grep -c ': nav_runtime::math::SinCosMemo<Real>,' "$lib" || true)
+        memo=$(((8 + 2 * bytes + 1 + 7) / 8 * 8))
+        echo $(((n + ncov + held * n + held + g * n + 2 * g * g + 2 * g + 8 * n) * bytes + 4 + 2 * g + 4 + 1 + memos * memo))
     else
         echo $(((n + ncov) * bytes))
     fi

@@ -29,6 +29,9 @@
 # the mean accepted-call counts (the target's definition: n = 8 landmarks, 8 satellites),
 # + the closed loop's `settle_state` calls: once after the GNSS epoch (the largest, which adds
 # the epoch's held state step to x) and once after each landmark update (the smallest);
+# + the filter reads of every GNSS prediction at the current estimate: 16 predictions, each
+# reading `horizontal_errors` and `clock_errors`, counted as 2 x the mean `horizontal_errors`
+# read (the clock read takes 2 states of its 4);
 # "navigator cycle" = everything between two filter predicts in the replay (10 IMU steps of
 # the f64 INS, GNSS prediction and fault detection, landmark management, the filter calls,
 # log decoding), mean over all 300 cycles and over the 30 that hold a GNSS epoch.
@@ -139,12 +142,14 @@ measure() {
     local settle_max settle_min
     settle_max=$(field "$out" "insn settle " max)
     settle_min=$(field "$out" "insn settle " min)
+    local reads
+    reads=$(field "$out" "insn estimate_read " mean)
     cyc=$(field "$out" "insn cycle " mean)
     cycmax=$(field "$out" "insn cycle " max)
     gcyc=$(field "$out" "insn cycle_with_gnss " mean)
     gcycmax=$(field "$out" "insn cycle_with_gnss " max)
     stack=$(field "$out" stack peak_bytes)
-    local filter_cycle=$((predict + 8 * (pr + prr) + slots * lm + settle_max + slots * settle_min))
+    local filter_cycle=$((predict + 8 * (pr + prr) + slots * lm + settle_max + slots * settle_min + 16 * 2 * reads))
     local filter_text image static
     filter_text=$(text_of "$elf" "navsynth_firmware::filter::|nav_runtime::packed::")
     image=$(section_sum "$elf" ".vector_table .text .rodata .data")

@@ -36,6 +36,9 @@ pub struct CodeStats {
     pub compact: bool,
     /// Compact form: states spanned by the block of grouped updates (0: none).
     pub grouped_states: usize,
+    /// Sine and cosine memos on the filter (`nav_runtime::math::SinCosMemo`, one per input
+    /// angle the methods take them of).
+    pub trig_memos: usize,
 }
 
 /// Generated source of the filter.
@@ -321,6 +324,16 @@ impl Gen<'_> {
             quote!(self.pending.state(&self.x, #i))
         } else {
             quote!(self.x[#i])
+        }
+    }
+
+    /// States `indices` as an array, read as [`Gen::state_read`] reads one (the held step
+    /// looked at once for all of them).
+    fn states_read(&self, indices: &[&TokenStream]) -> TokenStream {
+        if self.compact.is_some() {
+            quote!(self.pending.states(&self.x, [#(#indices),*]))
+        } else {
+            quote!([#(self.x[#indices]),*])
         }
     }
 
@@ -908,6 +921,7 @@ impl Gen<'_> {
             functions: Vec::new(),
             compact: self.compact.is_some(),
             grouped_states: self.grouped_states.len(),
+            trig_memos: 0,
         };
         let mut methods = Vec::new();
         let mut innovation_forms = Vec::new();
@@ -1046,6 +1060,7 @@ impl Gen<'_> {
         };
         // The sine and cosine memos the methods use (already emitted: the set is complete).
         let memos = self.trig_memos.borrow().clone();
+        stats.trig_memos = memos.len();
         let memo_fields = memos.iter().map(|name| {
             let doc = doc_text(&format!(
                 "Sine and cosine of the last `inputs.{}` the updates took them of (a cache: equality ignores it).",
@@ -1287,7 +1302,7 @@ impl Gen<'_> {
             quote!(self.x)
         };
         let (p0, p1, v0, v1) = (&c[0], &c[1], &c[2], &c[3]);
-        let horizontal = [p0, p1, v0, v1].map(|i| self.state_read(i));
+        let horizontal = self.states_read(&[p0, p1, v0, v1]);
         let (att, gb, gs, ab, asf) = (v(4), v(7), v(10), v(13), v(16));
         // A model with the zero-velocity measurement (blocks/zero-velocity.ron: no inputs, the
         // two horizontal components) overrides the trait's no-op default.
@@ -1312,14 +1327,15 @@ impl Gen<'_> {
         });
         let vertical = match (self.state_const("x5"), self.state_const("x6")) {
             (Some(h), Some(vu)) if altimeter => {
-                let (vertical_h, vertical_vu) = (self.state_read(&h), self.state_read(&vu));
+                let vertical_errors = self.states_read(&[&h, &vu]);
                 quote! {
                 const VERTICAL_CHANNEL: bool = true;
                 fn update_altimeter(&mut self, inputs: &Inputs, height: #real) -> Result<Option<Outcome<#real, 1>>, FilterError> {
                     Filter::update_altimeter(self, inputs, [height]).map(Some)
                 }
                 fn vertical_errors(&self) -> (#real, #real) {
-                    (#vertical_h, #vertical_vu)
+                    let [h, vu] = #vertical_errors;
+                    (h, vu)
                 }
                 }
             }
@@ -1343,7 +1359,7 @@ impl Gen<'_> {
                     }
                 }
                 fn horizontal_errors(&self) -> [#real; 4] {
-                    [#(#horizontal),*]
+                    #horizontal
                 }
                 fn reset_ins_errors(&mut self) {
                     #settle
@@ -1391,11 +1407,7 @@ impl Gen<'_> {
         };
         let real = &self.real_ty;
         let zero = self.zero();
-        let (clock, clock_drift, settle) = (
-            self.state_read(&clk),
-            self.state_read(&clkd),
-            self.settle_state(),
-        );
+        let (clock_errors, settle) = (self.states_read(&[&clk, &clkd]), self.settle_state());
         let pr_fn = ident(&format!("update_{}_innovation", pr.name));
         let prr_fn = ident(&format!("update_{}_innovation", prr.name));
         let pr_s = &pr_struct.name;
@@ -1414,7 +1426,8 @@ impl Gen<'_> {
                     self.#prr_fn(inputs, &#prr_s { #prr_r, #prr_v }, [innovation])
                 }
                 fn clock_errors(&self) -> (#real, #real) {
-                    (#clock, #clock_drift)
+                    let [clock, drift] = #clock_errors;
+                    (clock, drift)
                 }
                 fn reset_clock_errors(&mut self) {
                     #settle

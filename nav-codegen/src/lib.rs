@@ -366,19 +366,24 @@ fn readme(
     if source.stats.compact {
         // Held downdates: K gain vectors of n values, K inverse variances, one count. The
         // block of grouped updates: G columns of n values, W and G gain vectors of G values,
-        // G inverse variances, G state indices (u16), a count and an open flag.
+        // G inverse variances, its state step (G values), G state indices (u16), a count and
+        // an open flag.
         let k = target.held_downdates.max(1);
         let ptr = pointer_bytes(&target.rust_target);
         let held = (k * n + k) * bytes + ptr;
         let g = source.stats.grouped_states;
-        let group = (g * n + 2 * g * g + g) * bytes + 2 * g + ptr + 1;
+        let group = (g * n + 2 * g * g + 2 * g) * bytes + 2 * g + ptr + 1;
         // The scratch block landmark updates unpack their columns of P into.
         let columns = column_block(&target.rust_target);
         let scratch = columns * n * bytes;
+        // Each sine and cosine memo: the angle's bits (u64), the two values and a flag,
+        // padded to the u64's alignment.
+        let memos = source.stats.trig_memos;
+        let memo_bytes = memos * (8 + 2 * bytes + 1).div_ceil(8) * 8;
         let _ = writeln!(
             r,
-            "- RAM of the filter state: {} bytes (x: {} + P: {} + {k} held covariance downdates: {held} + block of {g} grouped states: {group} + {columns} columns of scratch: {scratch})",
-            (n + np) * bytes + held + group + scratch,
+            "- RAM of the filter state: {} bytes (x: {} + P: {} + {k} held covariance downdates: {held} + block of {g} grouped states: {group} + {columns} columns of scratch: {scratch} + {memos} sine and cosine memos: {memo_bytes})",
+            (n + np) * bytes + held + group + scratch + memo_bytes,
             n * bytes,
             np * bytes
         );

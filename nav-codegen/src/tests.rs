@@ -306,7 +306,7 @@ fn compact_form_groups_the_measurements_outside_slots() {
     );
     let readme = g.file("README.md").unwrap();
     assert!(
-        readme.contains("block of 6 grouped states: 1409 + 8 columns of scratch: 1440)"),
+        readme.contains("block of 6 grouped states: 1433 + 8 columns of scratch: 1440 + 2 sine and cosine memos: 48)"),
         "{readme}"
     );
     // The Cortex-M0 holds 4 downdates, fewer than the 6 states: no grouping.

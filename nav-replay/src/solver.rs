@@ -2,9 +2,10 @@
 //! models/gnss-pv.ron): per epoch, propagate the filter and the nominal solution, predict every
 //! satellite in f64 ([`nav_runtime::gnss`]), screen the epoch with fault detection and
 //! exclusion ([`nav_runtime::integrity::raim`]), then update the filter satellite by satellite
-//! with closed-loop feedback after every accepted update (the same scheme as
-//! `nav_runtime::navigator` uses with an INS: each innovation is formed at the corrected
-//! nominal, so the generated innovation-form updates always start from a zero error state).
+//! with closed-loop feedback after every accepted update (each innovation is formed at the
+//! corrected nominal, so the generated innovation-form updates always start from a zero error
+//! state; `nav_runtime::navigator`, with an INS, instead predicts each satellite at the
+//! current estimate and feeds back once per epoch).
 //!
 //! The filter is generic: any generated filter with the GNSS clock block and position error
 //! states named `dE`, `dN`, `dU` (and, for a moving receiver, velocity errors `dVE`, `dVN`,

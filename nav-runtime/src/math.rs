@@ -60,18 +60,20 @@ pub trait Real:
 
 /// Single-precision square root: the FPU's `vsqrt.f32` on Arm targets with hardware floating
 /// point (the `eabihf` ones: Cortex-M4F, M7), `libm` elsewhere. Both are correctly rounded
-/// (IEEE 754), so they give the same bits; libm's is integer arithmetic, some 50 instructions
-/// per call on a Cortex-M7 (a few thousand per filter cycle), and no stable `core` function
-/// reaches the instruction. Generated filters call it for every `sqrt` in single precision.
+/// (IEEE 754), so they give the same bits for every number (a NaN's payload may differ: the
+/// filters refuse NaN anyway); libm's is integer arithmetic, some 50 instructions per call on
+/// a Cortex-M7 (a few thousand per filter cycle), and no stable `core` function reaches the
+/// instruction. Generated filters call it for every `sqrt` in single precision.
 #[inline]
 pub fn sqrtf(x: f32) -> f32 {
     #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
     {
         let root: u32;
-        // SAFETY: register-only FPU instructions (no memory, stack or flags touched); every
-        // eabihf Arm target has a VFP unit with VSQRT. The operands go through core registers
+        // SAFETY: register-only FPU instructions (no memory or stack touched); every eabihf
+        // Arm target has a VFP unit with VSQRT. The operands go through core registers
         // because the `sreg` class needs the `vfp2` feature, which single-precision FPUs
-        // (Cortex-M4F) lack; s15 is declared clobbered.
+        // (Cortex-M4F) lack; s15 is declared clobbered. VSQRT sets FPSCR's cumulative
+        // exception flags (inexact, invalid), so `preserves_flags` is not claimed.
         #[allow(unsafe_code)]
         unsafe {
             core::arch::asm!(
@@ -81,7 +83,7 @@ pub fn sqrtf(x: f32) -> f32 {
                 x = in(reg) x.to_bits(),
                 root = lateout(reg) root,
                 out("s15") _,
-                options(pure, nomem, nostack, preserves_flags),
+                options(pure, nomem, nostack),
             );
         }
         f32::from_bits(root)

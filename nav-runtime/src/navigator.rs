@@ -13,17 +13,19 @@
 //! the feedback would correct it), so the innovation the filter gets is relative to its
 //! current error state (which is what the generated innovation-form updates assume), and the
 //! epoch's updates need not read, feed back and zero the whole error state after each
-//! satellite (a compact filter holds the epoch's state step in 6 numbers until then).
+//! satellite (a compact filter holds the epoch's state step in `N_GROUPED` numbers until
+//! then).
 
 use crate::filter::{FilterError, GnssFilter, InsErrorFilter, LandmarkFilter, NavSnapshot};
 use crate::geodesy::{
-    ecef_to_enu, enu_to_ecef, geodetic_to_ecef, meridian_radius, normal_gravity,
-    prime_vertical_radius, GeodesyError, Geodetic,
+    ecef_to_enu, enu_to_ecef, geodetic_to_ecef, normal_gravity, GeodesyError, Geodetic,
 };
 use crate::gnss::{
     predict_measurement, GnssError, PredictionConfig, ReceiverEpoch, SatelliteState,
 };
-use crate::ins::{Correction, ImuIncrement, Ins, InsError, InsInit, NavSolution};
+use crate::ins::{
+    position_error_angles, Correction, ImuIncrement, Ins, InsError, InsInit, NavSolution,
+};
 use crate::integrity::{
     detect_and_exclude, IntegrityConfig, IntegrityError, LandmarkCandidate, MotionMonitor,
     PseudorangeResidual,
@@ -572,7 +574,35 @@ where
         // loop would correct it), and the filter's inputs stay the epoch's nominal.
         let inputs = F::Inputs::from(&self.filter_snapshot()?);
         let mut accepted_any = false;
-        for (j, &k) in which[..report.predicted].iter().enumerate() {
+        let updated = self.gnss_updates(
+            observations,
+            &which[..report.predicted],
+            fde,
+            &inputs,
+            &mut report,
+            &mut accepted_any,
+        );
+        // Fed back whatever was accepted, also when an update failed part way (the
+        // estimates stay in the filter otherwise, and the nominal uncorrected).
+        if accepted_any {
+            self.close_loop()?;
+        }
+        updated?;
+        Ok(report)
+    }
+
+    /// The epoch's updates, satellite by satellite (see [`Self::gnss`]); `accepted_any` is set
+    /// when one was accepted.
+    fn gnss_updates(
+        &mut self,
+        observations: &[GnssObservation],
+        which: &[usize],
+        fde: Option<crate::integrity::FdeResult>,
+        inputs: &F::Inputs,
+        report: &mut GnssReport,
+        accepted_any: &mut bool,
+    ) -> Result<(), NavError> {
+        for (j, &k) in which.iter().enumerate() {
             let obs = &observations[k];
             if fde.is_some_and(|r| !r.usable(j)) {
                 report.excluded += 1;
@@ -585,13 +615,13 @@ where
                 - self.config.origin_ecef;
             let r_sat = r_sat.to_array().map(real);
             let o = self.filter.update_pseudorange(
-                &inputs,
+                inputs,
                 r_sat,
                 real(obs.pseudorange_m - p.pseudorange_m),
             )?;
             if o.accepted {
                 report.accepted += 1;
-                accepted_any = true;
+                *accepted_any = true;
             } else {
                 report.rejected += 1;
                 report.rejected_prns |= prn_bit(obs.satellite.prn);
@@ -601,18 +631,15 @@ where
                 let p = predict_measurement(&rx, &obs.satellite, &self.config.prediction)?;
                 let v_sat = obs.satellite.velocity_ecef_mps.to_array().map(real);
                 let o = self.filter.update_pseudorange_rate(
-                    &inputs,
+                    inputs,
                     r_sat,
                     v_sat,
                     real(rate - p.pseudorange_rate_mps),
                 )?;
-                accepted_any |= o.accepted;
+                *accepted_any |= o.accepted;
             }
         }
-        if accepted_any {
-            self.close_loop()?;
-        }
-        Ok(report)
+        Ok(())
     }
 
     /// The receiver at the current estimate: the nominal corrected by the filter's position,
@@ -628,9 +655,8 @@ where
             (0.0, 0.0)
         };
         let (dclk, dclkd) = self.filter.clock_errors();
-        let latitude = s.latitude - dn / (meridian_radius(s.latitude) + s.height);
-        let longitude =
-            s.longitude - de / ((prime_vertical_radius(s.latitude) + s.height) * s.latitude.cos());
+        let (dlat, dlon) = position_error_angles(s.latitude, s.height, de, dn);
+        let (latitude, longitude) = (s.latitude - dlat, s.longitude - dlon);
         let r = geodetic_to_ecef(&Geodetic {
             latitude_rad: latitude,
             longitude_rad: longitude,

@@ -544,9 +544,23 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
 
     /// State `i`: the stored `x[i]` plus the held state step there (zero past the state).
     pub fn state(&self, x: &[T; N], i: usize) -> T {
-        x.get(i)
-            .copied()
-            .map_or(T::ZERO, |v| v + self.group.step_at(i))
+        let [v] = self.states(x, [i]);
+        v
+    }
+
+    /// States `indices` at once ([`Pending::state`] of each, the held step looked at once).
+    pub fn states<const M: usize>(&self, x: &[T; N], indices: [usize; M]) -> [T; M] {
+        let stored = indices.map(|i| x.get(i).copied().unwrap_or(T::ZERO));
+        if !self.group.holds_step() {
+            return stored;
+        }
+        let mut out = stored;
+        for (v, &i) in out.iter_mut().zip(&indices) {
+            if i < N {
+                *v += self.group.step_at(i);
+            }
+        }
+        out
     }
 
     /// `h . x` of the state (the stored `x` plus the held state step): the `H x` of an

@@ -205,6 +205,10 @@ fn report(replay: &Replay<'_, Timed<filter::Filter>, NoMap, SLOTS>, cycles: &Cyc
     print_tally("rejected_update", &t.rejected);
     print_tally("landmark_init", &t.landmark_init);
     print_tally("settle", &t.settle);
+    print_tally(
+        "estimate_read",
+        &replay.navigator().filter().estimate_reads(),
+    );
     print_tally("cycle", &cycles.all);
     print_tally("cycle_with_gnss", &cycles.with_gnss);
     hprintln!("insn run total={}", run);

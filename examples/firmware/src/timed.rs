@@ -7,6 +7,8 @@ use nav_runtime::filter::{
 };
 use nav_runtime::ins::Correction;
 
+use core::cell::Cell;
+
 use crate::clock;
 
 /// Instructions of one kind of call: how many, their sum and the largest.
@@ -65,6 +67,10 @@ pub struct Timed<F> {
     instructions_per_tick: u64,
     /// The tallies so far.
     pub tallies: FilterTallies,
+    /// `horizontal_errors`, read (with the clock errors) for every GNSS prediction at the
+    /// current estimate; with a held state step each read adds its share of it. A cell: the
+    /// read takes `&self`.
+    estimate_reads: Cell<Tally>,
 }
 
 impl<F> Timed<F> {
@@ -74,7 +80,13 @@ impl<F> Timed<F> {
             inner,
             instructions_per_tick,
             tallies: FilterTallies::default(),
+            estimate_reads: Cell::new(Tally::default()),
         }
+    }
+
+    /// Tally of the `horizontal_errors` reads.
+    pub fn estimate_reads(&self) -> Tally {
+        self.estimate_reads.get()
     }
 
     /// The wrapped filter.
@@ -139,7 +151,13 @@ impl<F: InsErrorFilter> InsErrorFilter for Timed<F> {
         self.inner.reset_ins_errors();
     }
     fn horizontal_errors(&self) -> [Self::Real; 4] {
-        self.inner.horizontal_errors()
+        let start = clock::ticks();
+        let errors = self.inner.horizontal_errors();
+        let n = clock::ticks().saturating_sub(start) * self.instructions_per_tick;
+        let mut reads = self.estimate_reads.get();
+        reads.add(n);
+        self.estimate_reads.set(reads);
+        errors
     }
 }
 

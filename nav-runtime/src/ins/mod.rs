@@ -402,6 +402,16 @@ pub struct Ins<T> {
     specific_force_body: Vec3<T>,
 }
 
+/// The latitude and longitude (rad) of horizontal position errors `east`, `north` (m) at
+/// `latitude`, `height`: the closed loop subtracts them from the nominal
+/// ([`Ins::apply_correction`]), and so does a prediction at the current estimate.
+pub fn position_error_angles<T: Real>(latitude: T, height: T, east: T, north: T) -> (T, T) {
+    (
+        north / (meridian_radius(latitude) + height),
+        east / ((prime_vertical_radius(latitude) + height) * latitude.cos()),
+    )
+}
+
 fn check_latitude<T: Real>(lat: T) -> Result<(), InsError> {
     if lat.abs() > T::from_f64(MAX_ABS_LATITUDE) {
         Err(InsError::LatitudeOutOfRange)
@@ -619,16 +629,15 @@ impl<T: Real> Ins<T> {
         if !correction.is_finite() {
             return Err(InsError::NonFinite);
         }
-        let lat = self.latitude.value();
-        let h = self.height;
-        let latitude = self
-            .latitude
-            .add(-correction.position_north / (meridian_radius(lat) + h));
+        let (dlat, dlon) = position_error_angles(
+            self.latitude.value(),
+            self.height,
+            correction.position_east,
+            correction.position_north,
+        );
+        let latitude = self.latitude.add(-dlat);
         check_latitude(latitude.value())?;
-        let longitude = self
-            .longitude
-            .add(-correction.position_east / ((prime_vertical_radius(lat) + h) * lat.cos()))
-            .wrapped_longitude();
+        let longitude = self.longitude.add(-dlon).wrapped_longitude();
         let compensation = self.compensation.absorb(
             correction.gyro_bias,
             correction.gyro_scale,

@@ -177,7 +177,8 @@ impl<T: Real, const N: usize, const G: usize> Group<T, N, G> {
         self.u = [T::ZERO; G];
     }
 
-    /// `(C u)_i`: what the block's state step adds to state `i`.
+    /// `(C u)_i`: what the block's state step adds to state `i` (whether a step is held is
+    /// the caller's to check: [`Group::holds_step`]).
     pub(super) fn step_at(&self, i: usize) -> T {
         if !self.open {
             return T::ZERO;
