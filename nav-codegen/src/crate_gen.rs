@@ -337,6 +337,15 @@ impl Gen<'_> {
         }
     }
 
+    /// The whole state as a reader sees it (see [`Gen::state_read`]).
+    fn state_vector(&self) -> TokenStream {
+        if self.compact.is_some() {
+            quote!(self.pending.settled(&self.x))
+        } else {
+            quote!(self.x)
+        }
+    }
+
     /// What a method that writes states of `x` does first: in the compact form, the held
     /// state step goes into `x` (`nav_runtime::packed::Pending::settle`).
     fn settle_state(&self) -> TokenStream {
@@ -1078,7 +1087,7 @@ impl Gen<'_> {
             .collect();
         let (error_state, state_i, clear_step, settle_state) = if self.compact.is_some() {
             (
-                quote!(self.pending.settled(&self.x)),
+                self.state_vector(),
                 self.state_read(&quote!(i)),
                 quote!(self.pending.clear_state_step();),
                 quote! {
@@ -1089,8 +1098,8 @@ impl Gen<'_> {
             )
         } else {
             (
-                quote!(self.x),
-                quote!(self.x[i]),
+                self.state_vector(),
+                self.state_read(&quote!(i)),
                 TokenStream::new(),
                 TokenStream::new(),
             )
@@ -1296,11 +1305,7 @@ impl Gen<'_> {
             quote!(Vec3::new(x[#x], x[#y], x[#z]))
         };
         let settle = self.settle_state();
-        let state = if self.compact.is_some() {
-            quote!(self.pending.settled(&self.x))
-        } else {
-            quote!(self.x)
-        };
+        let state = self.state_vector();
         let (p0, p1, v0, v1) = (&c[0], &c[1], &c[2], &c[3]);
         let horizontal = self.states_read(&[p0, p1, v0, v1]);
         let (att, gb, gs, ab, asf) = (v(4), v(7), v(10), v(13), v(16));

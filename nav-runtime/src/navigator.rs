@@ -182,6 +182,17 @@ impl GnssReport {
     }
 }
 
+/// The receiver epoch at `position` with ENU `velocity` and `clock` (range m, drift m/s).
+fn receiver_epoch(
+    position: &Geodetic,
+    velocity: Vec3<f64>,
+    clock: (f64, f64),
+) -> Result<ReceiverEpoch, NavError> {
+    let r = geodetic_to_ecef(position)?;
+    let v = enu_to_ecef(velocity, position.latitude_rad, position.longitude_rad);
+    Ok(ReceiverEpoch::new(r, v, clock.0, clock.1)?)
+}
+
 /// Bit `prn` of a PRN mask (zero for PRNs that do not fit).
 fn prn_bit(prn: u8) -> u64 {
     1u64.checked_shl(u32::from(prn)).unwrap_or(0)
@@ -656,37 +667,30 @@ where
         };
         let (dclk, dclkd) = self.filter.clock_errors();
         let (dlat, dlon) = position_error_angles(s.latitude, s.height, de, dn);
-        let (latitude, longitude) = (s.latitude - dlat, s.longitude - dlon);
-        let r = geodetic_to_ecef(&Geodetic {
-            latitude_rad: latitude,
-            longitude_rad: longitude,
+        let position = Geodetic {
+            latitude_rad: s.latitude - dlat,
+            longitude_rad: s.longitude - dlon,
             height_m: s.height - dh,
-        })?;
+        };
         let velocity = Vec3::new(
             s.velocity_enu.x - dve,
             s.velocity_enu.y - dvn,
             s.velocity_enu.z - dvu,
         );
-        let v = enu_to_ecef(velocity, latitude, longitude);
-        Ok(ReceiverEpoch::new(
-            r,
-            v,
-            self.clock.0 - dclk.to_f64(),
-            self.clock.1 - dclkd.to_f64(),
-        )?)
+        let clock = (self.clock.0 - dclk.to_f64(), self.clock.1 - dclkd.to_f64());
+        receiver_epoch(&position, velocity, clock)
     }
 
     /// The receiver at the nominal: ECEF position and velocity, clock; and its latitude and
     /// longitude.
     fn receiver(&self) -> Result<(ReceiverEpoch, f64, f64), NavError> {
         let s = self.ins.solution();
-        let r = geodetic_to_ecef(&Geodetic {
+        let position = Geodetic {
             latitude_rad: s.latitude,
             longitude_rad: s.longitude,
             height_m: s.height,
-        })?;
-        let v = enu_to_ecef(s.velocity_enu, s.latitude, s.longitude);
-        let rx = ReceiverEpoch::new(r, v, self.clock.0, self.clock.1)?;
+        };
+        let rx = receiver_epoch(&position, s.velocity_enu, self.clock)?;
         Ok((rx, s.latitude, s.longitude))
     }
 
