@@ -23,6 +23,14 @@ pub trait Real:
     const ZERO: Self;
     /// Multiplicative identity.
     const ONE: Self;
+    /// The ratio `r / s` (noise over innovation variance) below which a scalar update of a
+    /// packed filter is applied to the covariance at once instead of held
+    /// ([`crate::packed::gated_update`]). The held form subtracts each term from the
+    /// covariance stored before it, so its rounding relative to the true covariance is about
+    /// `epsilon * s / r`: 0.25 in single precision (about 5e-7, the f32 filter's own
+    /// precision), 1e-5 in double (about 2e-11, a hundredth of the 1e-9 to which the f64
+    /// filters are proven equal to the dense reference).
+    const STRONG_UPDATE: Self;
     /// Convert from `f64` (rounding on `f32`).
     fn from_f64(v: f64) -> Self;
     /// Widen to `f64`.
@@ -148,10 +156,11 @@ impl<T> PartialEq for SinCosMemo<T> {
 }
 
 macro_rules! impl_real {
-    ($t:ty, $sqrt:path, $sin:ident, $cos:ident, $tan:ident, $asin:ident, $acos:ident, $atan:ident, $atan2:ident, $fabs:ident, $pow:ident, $exp:ident, $log:ident) => {
+    ($t:ty, $strong:expr, $sqrt:path, $sin:ident, $cos:ident, $tan:ident, $asin:ident, $acos:ident, $atan:ident, $atan2:ident, $fabs:ident, $pow:ident, $exp:ident, $log:ident) => {
         impl Real for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
+            const STRONG_UPDATE: Self = $strong;
             #[inline]
             fn from_f64(v: f64) -> Self {
                 v as $t
@@ -222,6 +231,7 @@ macro_rules! impl_real {
 
 impl_real!(
     f64,
+    1e-5,
     libm::sqrt,
     sin,
     cos,
@@ -235,7 +245,9 @@ impl_real!(
     exp,
     log
 );
-impl_real!(f32, sqrtf, sinf, cosf, tanf, asinf, acosf, atanf, atan2f, fabsf, powf, expf, logf);
+impl_real!(
+    f32, 0.25, sqrtf, sinf, cosf, tanf, asinf, acosf, atanf, atan2f, fabsf, powf, expf, logf
+);
 
 /// A 3-vector.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

@@ -87,7 +87,7 @@ fn rows_times_covariance<T: Real, const N: usize, const R: usize>(
     if let Some(cols) = shared_columns(rows) {
         match scratch {
             Some(block) => shared_columns_at_once(cols, rows, p, out, block),
-            None => shared_columns_at_once(cols, rows, p, out, &mut [[T::ZERO; N]; TERM_GROUP]),
+            None => shared_columns_at_once(cols, rows, p, out, &mut [[T::ZERO; N]; SHARED_COLUMNS]),
         }
     } else if cfg!(target_arch = "arm") {
         columns_in_runs(rows, p, out);
@@ -97,18 +97,22 @@ fn rows_times_covariance<T: Real, const N: usize, const R: usize>(
 }
 
 /// The columns every row uses, when they are the same for all rows and at most
-/// [`TERM_GROUP`] of them (a landmark's two image coordinates over its 8 states, say).
+/// [`SHARED_COLUMNS`] of them (a landmark's two image coordinates over its 8 states, say).
 fn shared_columns<'a, T, const R: usize>(rows: &[SparseRow<'a, T>; R]) -> Option<&'a [u16]> {
     let (first, rest) = rows.split_first()?;
     let cols = first.cols;
     (!cols.is_empty()
-        && cols.len() <= TERM_GROUP
+        && cols.len() <= SHARED_COLUMNS
         && rest.iter().all(|row| same_columns(row.cols, cols)))
     .then_some(cols)
 }
 
-/// Room for [`TERM_GROUP`] unpacked columns of P.
-type ColumnBlock<T, const N: usize> = [[T; N]; TERM_GROUP];
+/// The most columns [`shared_columns_at_once`] takes: a landmark's (two position states, three
+/// attitude states and its own three). Passes over them take [`TERM_GROUP`] at a time.
+const SHARED_COLUMNS: usize = 8;
+
+/// Room for [`SHARED_COLUMNS`] unpacked columns of P.
+type ColumnBlock<T, const N: usize> = [[T; N]; SHARED_COLUMNS];
 
 /// `a == b` for column lists, element by element: the slice comparison calls `memcmp`,
 /// which compares byte by byte (some 120 instructions for a landmark's 8 columns on a
@@ -121,7 +125,7 @@ fn same_columns(a: &[u16], b: &[u16]) -> bool {
 /// [`rows_times_covariance`] for rows that share their columns `cols` ([`shared_columns`]):
 /// those columns unpacked once into `block` (scratch space: whatever it holds is overwritten),
 /// and each pair of rows one pass over it (no batches, no runs to find). Columns past
-/// [`TERM_GROUP`] are not read.
+/// [`SHARED_COLUMNS`] are not read.
 #[inline(never)]
 fn shared_columns_at_once<T: Real, const N: usize, const R: usize>(
     cols: &[u16],
@@ -484,7 +488,7 @@ impl<T: Real, const N: usize, const K: usize, const G: usize> Pending<T, N, K, G
             inv_s: [T::ZERO; K],
             len: 0,
             group: group::Group::new(),
-            scratch: [[T::ZERO; N]; TERM_GROUP],
+            scratch: [[T::ZERO; N]; SHARED_COLUMNS],
         }
     }
 
@@ -999,10 +1003,6 @@ impl<T: Real, const N: usize> TermPass<T, N> for TwoRows<'_, T> {
     }
 }
 
-/// Updates with `r / s` below this (innovation variance more than 4x the noise) are not held:
-/// see [`gated_update`].
-pub const STRONG_UPDATE: f64 = 0.25;
-
 /// `true` for a finite, strictly positive value (NaN is not).
 #[inline]
 fn positive<T: Real>(v: T) -> bool {
@@ -1153,9 +1153,9 @@ struct Accepted<T, const D: usize> {
 
 impl<T: Real, const D: usize> Accepted<T, D> {
     /// `true` when a component shrank its innovation variance by more than
-    /// `1 / STRONG_UPDATE` (`r / s` below it).
+    /// `1 / T::STRONG_UPDATE` (`r / s` below it).
     fn any_strong(&self, rows: &[ScalarMeasurement<'_, T>; D]) -> bool {
-        let strong = T::from_f64(STRONG_UPDATE);
+        let strong = T::STRONG_UPDATE;
         rows.iter()
             .zip(&self.inv_s)
             .any(|(m, &is)| m.r * is < strong)
@@ -1261,7 +1261,7 @@ fn gate_then_sequence<T: Real, const L: usize, const D: usize>(
 /// corrected for the state change of the earlier ones), which equals the joint update.
 ///
 /// The covariance step is held in `pending` (see [`Pending`]); `p` is written when that
-/// buffer is full, or at once after a strong update ([`STRONG_UPDATE`]).
+/// buffer is full, or at once after a strong update ([`Real::STRONG_UPDATE`]).
 ///
 /// Errors (nothing changes): `NonFinite` for a non-finite Jacobian, noise or innovation,
 /// `NotPositive` when `S` is not positive definite, `Diverged` when a sequential variance is.
@@ -1300,7 +1300,7 @@ pub fn gated_update<T: Real, const N: usize, const D: usize, const K: usize, con
     }
     pending.push(p, x, &a, &inv_s);
     // A strong update (one that shrinks its innovation variance by more than
-    // 1 / STRONG_UPDATE) is applied at once: the held form subtracts every term from the P
+    // 1 / T::STRONG_UPDATE) is applied at once: the held form subtracts every term from the P
     // stored before them, so its rounding error scales with that P, and after a strong update
     // the true covariance is much smaller than it (in f32 this is visible, e.g. the receiver
     // clock's variance collapsing at the first pseudorange of an epoch).
@@ -1787,37 +1787,46 @@ mod tests {
         let p = packed_test_matrix(M);
         let dense = test_matrix_entry;
         let vals = [
-            [1.5, -0.5, 2.0, 0.25],
-            [0.75, 1.0, -1.25, 3.0],
-            [-2.0, 0.5, 0.5, 1.0],
+            [1.5, -0.5, 2.0, 0.25, -0.75, 1.25, 0.5, -1.5],
+            [0.75, 1.0, -1.25, 3.0, 0.25, -0.5, 2.5, 1.0],
+            [-2.0, 0.5, 0.5, 1.0, 1.75, -1.0, -0.25, 0.75],
         ];
         // Single columns, runs of two and three (unpacked together, `unpack_run`), one
-        // longer than a run, and runs that end at the last column.
-        let column_sets: [&[u16]; 5] = [
+        // longer than a run, runs that end at the last column, and sets of more columns than
+        // a pass takes (a landmark's eight: two passes on SIMD hosts).
+        let column_sets: [&[u16]; 7] = [
             &[0, 5, 11, 12],
             &[3, 4, 5, 9],
             &[1, 2, 3, 4],
             &[0, 10, 11, 12],
             &[6, 8, 9, 12],
+            &[0, 1, 4, 5, 6, 9, 10, 11],
+            &[2, 3, 7, 8, 10, 11],
         ];
         let mut rows: [SparseRow<'_, f64>; 3] = [SparseRow {
             cols: &[],
             vals: &[],
         }; 3];
         for cols in column_sets {
-            let cols = &cols[..TERM_GROUP.min(cols.len())];
+            let cols = &cols[..SHARED_COLUMNS.min(cols.len())];
             rows = core::array::from_fn(|r| SparseRow {
                 cols,
                 vals: &vals[r][..cols.len()],
             });
             assert_eq!(shared_columns(&rows), Some(cols));
             let mut out = [[0.0; M]; 3];
-            shared_columns_at_once(cols, &rows, &p, &mut out, &mut [[f64::NAN; M]; TERM_GROUP]);
+            shared_columns_at_once(
+                cols,
+                &rows,
+                &p,
+                &mut out,
+                &mut [[f64::NAN; M]; SHARED_COLUMNS],
+            );
             assert_dense_product(&format!("shared columns {cols:?}"), &rows, &out, dense);
         }
         // A column past the matrix reads as zero.
         let past: &[u16] = &[0, 11, 12, 13];
-        let past = &past[past.len() - TERM_GROUP.min(past.len())..];
+        let past = &past[past.len() - SHARED_COLUMNS.min(past.len())..];
         let rows_past = [SparseRow {
             cols: past,
             vals: &vals[0][..past.len()],
@@ -1828,7 +1837,7 @@ mod tests {
             &rows_past,
             &p,
             &mut out_past,
-            &mut [[f64::NAN; M]; TERM_GROUP],
+            &mut [[f64::NAN; M]; SHARED_COLUMNS],
         );
         let in_range = [SparseRow {
             cols: &past[..past.len() - 1],
@@ -1984,10 +1993,11 @@ mod tests {
         assert!(pending.is_empty());
         close(&unpack(&p), &pe);
 
-        // A strong update (noise far below the prior innovation variance) is applied at once.
+        // A strong update (noise far below the prior innovation variance: r / s under f64's
+        // 1e-5) is applied at once.
         let mut strong = rows;
-        strong[0].r = 1e-3;
-        strong[1].r = 1e-3;
+        strong[0].r = 1e-8;
+        strong[1].r = 1e-8;
         gated_update(&mut p, &mut pending, &mut x, &strong, [0.0, 0.0], 1e9).expect("strong");
         assert!(pending.is_empty(), "a strong update is not held");
         for i in 0..N {

@@ -12,7 +12,9 @@
 //! by the model's second-order discretisation and P' = Phi P Phi^T + Qd with preallocated
 //! buffers (four n x n x n products); dense update: textbook scalar update P h, s, K, x, rank-1
 //! downdate, per component. Each timed call starts from a copy of the same state (copies are
-//! made outside the timing by criterion's `iter_batched_ref`).
+//! made outside the timing by criterion's `iter_batched_ref`). The compact filter's state is
+//! its steady state at 10 Hz, holding the previous cycle's covariance downdates, so that a
+//! timed cycle applies as many of them as it holds back (`compact_filter`).
 
 #[path = "../common/mod.rs"]
 mod common;
@@ -222,10 +224,18 @@ fn compact_inputs(i: &gen::Inputs) -> compact::Inputs {
 }
 
 /// The compact filter in the state of the scenario's unrolled one (tactical's P pattern is
-/// full, so both store the same packed triangle in the same order).
-fn compact_filter(f: &gen::Filter) -> compact::Filter {
+/// full, so both store the same packed triangle in the same order), then run for two cycles
+/// so that it is in its steady state: holding the covariance downdates of the last cycle's
+/// landmark updates, which the next predict applies. (Timed from `from_parts` alone, a cycle
+/// would leave those for an untimed call: a lower figure that no filter running at 10 Hz
+/// sees.)
+fn compact_filter(s: &Scenario, inputs: &compact::Inputs) -> compact::Filter {
     assert_eq!(gen::N_COV, compact::N_COV);
-    compact::Filter::from_parts(f.error_state(), f.packed_covariance())
+    let mut f = compact::Filter::from_parts(s.filter.error_state(), s.filter.packed_covariance());
+    for _ in 0..2 {
+        compact_cycle(s, inputs, &mut f);
+    }
+    f
 }
 
 fn compact_cycle(s: &Scenario, inputs: &compact::Inputs, f: &mut compact::Filter) {
@@ -623,7 +633,7 @@ fn benches(c: &mut Criterion, s: &Scenario) {
         )
     });
     let ci = compact_inputs(&s.inputs);
-    let cf = compact_filter(&s.filter);
+    let cf = compact_filter(s, &ci);
     g.bench_function("compact", |b| {
         b.iter_batched_ref(
             || cf.clone(),
@@ -727,11 +737,15 @@ fn print_summary(s: &Scenario) {
         );
     }
     let ci = compact_inputs(&s.inputs);
-    let cf = compact_filter(&s.filter);
+    let cf = compact_filter(s, &ci);
     let compact_predict = time_per_call(&cf, reps, |f| {
         let _ = f.predict(&ci, DT);
     });
-    let compact_landmark = time_per_call(&cf, reps, |f| {
+    // The first landmark update of a cycle, after its predict has applied the held terms (from
+    // the steady state it would first make room for its own).
+    let mut after_predict = cf.clone();
+    let _ = after_predict.predict(&ci, DT);
+    let compact_landmark = time_per_call(&after_predict, reps, |f| {
         let _ = f.update_landmark(
             0,
             &ci,
