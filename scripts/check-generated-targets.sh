@@ -111,8 +111,8 @@ ram_of() {
     grouped=$(sed -n 's/^pub const N_GROUPED: usize = \([0-9]*\);/\1/p' "$lib")
     if [ -n "$held" ]; then
         # + the block of grouped updates: columns, W, gain vectors, 1/s, state step, indices,
-        # count, flag; + the scratch block of 8 columns (nav_runtime's TERM_GROUP on these ARM
-        # targets); + the sine and cosine memos (u64 angle, two values, a flag: padded to 8).
+        # count, flag; + the scratch block of 8 columns (nav_runtime::packed's SHARED_COLUMNS);
+        # + the sine and cosine memos (u64 angle, two values, a flag: padded to 8).
         local g=${grouped:-0} memos memo
         memos=$(grep -c ': nav_runtime::math::SinCosMemo<Real>,' "$lib" || true)
         memo=$(((8 + 2 * bytes + 1 + 7) / 8 * 8))

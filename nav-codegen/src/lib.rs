@@ -374,7 +374,7 @@ fn readme(
         let g = source.stats.grouped_states;
         let group = (g * n + 2 * g * g + 2 * g) * bytes + 2 * g + ptr + 1;
         // The scratch block landmark updates unpack their columns of P into.
-        let columns = column_block(&target.rust_target);
+        let columns = SCRATCH_COLUMNS;
         let scratch = columns * n * bytes;
         // Each sine and cosine memo: the angle's bits (u64), the two values and a flag,
         // padded to the u64's alignment.
@@ -421,21 +421,9 @@ fn readme(
 #[cfg(test)]
 mod tests;
 
-/// Columns in the scratch block of `nav_runtime::packed::Pending` on `rust_target`: its
-/// `TERM_GROUP`, 8 on 32-bit ARM and 4 elsewhere (the host: this machine's).
-fn column_block(rust_target: &str) -> usize {
-    let arm = if rust_target == "host" {
-        cfg!(target_arch = "arm")
-    } else {
-        let arch = rust_target.split('-').next().unwrap_or("");
-        arch.starts_with("thumb") || arch.starts_with("arm")
-    };
-    if arm {
-        8
-    } else {
-        4
-    }
-}
+/// Columns in the scratch block of `nav_runtime::packed::Pending` (its `SHARED_COLUMNS`: a
+/// landmark's eight, on every target).
+const SCRATCH_COLUMNS: usize = 8;
 
 /// Bytes of a `usize` on `rust_target` (`host`: this machine's).
 fn pointer_bytes(rust_target: &str) -> usize {

@@ -27,9 +27,10 @@ pub trait Real:
     /// packed filter is applied to the covariance at once instead of held
     /// ([`crate::packed::gated_update`]). The held form subtracts each term from the
     /// covariance stored before it, so its rounding relative to the true covariance is about
-    /// `epsilon * s / r`: 0.25 in single precision (about 5e-7, the f32 filter's own
-    /// precision), 1e-5 in double (about 2e-11, a hundredth of the 1e-9 to which the f64
-    /// filters are proven equal to the dense reference).
+    /// `epsilon * s / r` per held term: 0.25 in single precision (about 5e-7, the f32
+    /// filter's own precision), 1e-4 in double (about 2e-12; the 16 terms a buffer holds
+    /// add up to under 4e-11, a twenty-fifth of the 1e-9 to which the f64 filters are
+    /// proven equal to the dense reference).
     const STRONG_UPDATE: Self;
     /// Convert from `f64` (rounding on `f32`).
     fn from_f64(v: f64) -> Self;
@@ -231,7 +232,7 @@ macro_rules! impl_real {
 
 impl_real!(
     f64,
-    1e-5,
+    1e-4,
     libm::sqrt,
     sin,
     cos,

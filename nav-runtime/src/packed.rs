@@ -108,8 +108,13 @@ fn shared_columns<'a, T, const R: usize>(rows: &[SparseRow<'a, T>; R]) -> Option
 }
 
 /// The most columns [`shared_columns_at_once`] takes: a landmark's (two position states, three
-/// attitude states and its own three). Passes over them take [`TERM_GROUP`] at a time.
+/// attitude states and its own three). Passes over them take [`TERM_GROUP`] at a time, with
+/// weights from [`negated_weights`], which holds [`COLUMN_BATCH`] of them.
 const SHARED_COLUMNS: usize = 8;
+const _: () = assert!(
+    SHARED_COLUMNS <= COLUMN_BATCH,
+    "the add kernels' weights hold COLUMN_BATCH columns"
+);
 
 /// Room for [`SHARED_COLUMNS`] unpacked columns of P.
 type ColumnBlock<T, const N: usize> = [[T; N]; SHARED_COLUMNS];
@@ -124,8 +129,8 @@ fn same_columns(a: &[u16], b: &[u16]) -> bool {
 
 /// [`rows_times_covariance`] for rows that share their columns `cols` ([`shared_columns`]):
 /// those columns unpacked once into `block` (scratch space: whatever it holds is overwritten),
-/// and each pair of rows one pass over it (no batches, no runs to find). Columns past
-/// [`SHARED_COLUMNS`] are not read.
+/// and each pair of rows one pass over it (no batches, no runs to find). Takes at most
+/// [`SHARED_COLUMNS`] columns ([`shared_columns`] sees to it): with more, nothing is added.
 #[inline(never)]
 fn shared_columns_at_once<T: Real, const N: usize, const R: usize>(
     cols: &[u16],
@@ -1994,7 +1999,7 @@ mod tests {
         close(&unpack(&p), &pe);
 
         // A strong update (noise far below the prior innovation variance: r / s under f64's
-        // 1e-5) is applied at once.
+        // 1e-4) is applied at once.
         let mut strong = rows;
         strong[0].r = 1e-8;
         strong[1].r = 1e-8;
@@ -2009,6 +2014,44 @@ mod tests {
             .sum::<f64>()
             + r[0];
         assert!((out.variance[0] - v0).abs() < 1e-12);
+    }
+
+    /// One scalar update with `r / s` of about 0.02 on P0 in precision `T`, from an empty
+    /// buffer: how many terms it leaves held.
+    fn held_after_one_update<T: Real>() -> usize {
+        let p0 = spd();
+        let mut p: Vec<T> = pack(&p0).into_iter().map(T::from_f64).collect();
+        let mut x = [T::ZERO; N];
+        let mut pending = Pending::<T, N, 4>::new();
+        let vals = [T::ONE];
+        let r = T::from_f64(0.02 * p0[0][0]);
+        let rows = [ScalarMeasurement {
+            h: SparseRow {
+                cols: &[0],
+                vals: &vals,
+            },
+            r,
+        }];
+        let out = gated_update(
+            &mut p,
+            &mut pending,
+            &mut x,
+            &rows,
+            [T::ZERO],
+            T::from_f64(1e9),
+        )
+        .expect("update");
+        assert!(out.accepted);
+        pending.len()
+    }
+
+    #[test]
+    fn the_strong_update_bound_follows_the_precision() {
+        // r / s of about 0.02: strong in single precision (below 0.25: applied at once), held
+        // in double (above 1e-4, where the held form's rounding stays far below f64's
+        // proven 1e-9).
+        assert_eq!(held_after_one_update::<f32>(), 0, "f32 applies it at once");
+        assert_eq!(held_after_one_update::<f64>(), 1, "f64 holds it");
     }
 
     #[test]

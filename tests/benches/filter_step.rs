@@ -37,6 +37,9 @@ use rand_chacha::ChaCha8Rng;
 /// Filter period, s.
 const DT: f64 = 0.1;
 
+/// Updates per cycle: 8 pseudoranges, 8 rates, 8 landmarks.
+const UPDATES: usize = 24;
+
 /// One scalar measurement row for the dense filters.
 #[derive(Clone)]
 struct Row {
@@ -174,7 +177,7 @@ fn scenario() -> Scenario {
     };
     let mut warm = s.filter.clone();
     for _ in 0..20 {
-        generated_cycle(&s, &mut warm);
+        assert_eq!(generated_cycle(&s, &mut warm), UPDATES, "warm-up");
     }
     s.filter = warm;
     s
@@ -182,17 +185,20 @@ fn scenario() -> Scenario {
 
 // ---- the generated filter -------------------------------------------------------------------
 
-fn generated_cycle(s: &Scenario, f: &mut gen::Filter) {
+/// One 10 Hz cycle; returns how many of its 24 updates were accepted.
+fn generated_cycle(s: &Scenario, f: &mut gen::Filter) -> usize {
     let _ = f.predict(&s.inputs, DT);
+    let mut accepted = 0;
     for (k, sat) in s.satellites.iter().enumerate() {
-        let _ = f.update_pseudorange(
+        let out = f.update_pseudorange(
             &s.inputs,
             &gen::PseudorangeInputs { r_sat: sat.r_sat },
             [s.z_pr[k]],
         );
+        accepted += usize::from(out.is_ok_and(|o| o.accepted));
     }
     for (k, sat) in s.satellites.iter().enumerate() {
-        let _ = f.update_pseudorange_rate(
+        let out = f.update_pseudorange_rate(
             &s.inputs,
             &gen::PseudorangeRateInputs {
                 r_sat: sat.r_sat,
@@ -200,10 +206,13 @@ fn generated_cycle(s: &Scenario, f: &mut gen::Filter) {
             },
             [s.z_prr[k]],
         );
+        accepted += usize::from(out.is_ok_and(|o| o.accepted));
     }
     for (k, p) in s.landmarks.iter().enumerate() {
-        let _ = f.update_landmark(k, &s.inputs, &gen::LandmarkInputs { p: *p }, s.z_lm[k]);
+        let out = f.update_landmark(k, &s.inputs, &gen::LandmarkInputs { p: *p }, s.z_lm[k]);
+        accepted += usize::from(out.is_ok_and(|o| o.accepted));
     }
+    accepted
 }
 
 // ---- the generated filter, compact form (host-compact) ------------------------------------
@@ -233,22 +242,26 @@ fn compact_filter(s: &Scenario, inputs: &compact::Inputs) -> compact::Filter {
     assert_eq!(gen::N_COV, compact::N_COV);
     let mut f = compact::Filter::from_parts(s.filter.error_state(), s.filter.packed_covariance());
     for _ in 0..2 {
-        compact_cycle(s, inputs, &mut f);
+        // Every update accepted, as in the unrolled filter's cycles: both do the same work.
+        assert_eq!(compact_cycle(s, inputs, &mut f), UPDATES, "compact warm-up");
     }
     f
 }
 
-fn compact_cycle(s: &Scenario, inputs: &compact::Inputs, f: &mut compact::Filter) {
+/// One 10 Hz cycle; returns how many of its 24 updates were accepted.
+fn compact_cycle(s: &Scenario, inputs: &compact::Inputs, f: &mut compact::Filter) -> usize {
     let _ = f.predict(inputs, DT);
+    let mut accepted = 0;
     for (k, sat) in s.satellites.iter().enumerate() {
-        let _ = f.update_pseudorange(
+        let out = f.update_pseudorange(
             inputs,
             &compact::PseudorangeInputs { r_sat: sat.r_sat },
             [s.z_pr[k]],
         );
+        accepted += usize::from(out.is_ok_and(|o| o.accepted));
     }
     for (k, sat) in s.satellites.iter().enumerate() {
-        let _ = f.update_pseudorange_rate(
+        let out = f.update_pseudorange_rate(
             inputs,
             &compact::PseudorangeRateInputs {
                 r_sat: sat.r_sat,
@@ -256,10 +269,13 @@ fn compact_cycle(s: &Scenario, inputs: &compact::Inputs, f: &mut compact::Filter
             },
             [s.z_prr[k]],
         );
+        accepted += usize::from(out.is_ok_and(|o| o.accepted));
     }
     for (k, p) in s.landmarks.iter().enumerate() {
-        let _ = f.update_landmark(k, inputs, &compact::LandmarkInputs { p: *p }, s.z_lm[k]);
+        let out = f.update_landmark(k, inputs, &compact::LandmarkInputs { p: *p }, s.z_lm[k]);
+        accepted += usize::from(out.is_ok_and(|o| o.accepted));
     }
+    accepted
 }
 
 // ---- dense nalgebra EKF ---------------------------------------------------------------------
@@ -716,7 +732,9 @@ fn print_summary(s: &Scenario) {
         ),
         (
             "cycle_10hz",
-            time_per_call(&s.filter, reps, |f| generated_cycle(s, f)),
+            time_per_call(&s.filter, reps, |f| {
+                generated_cycle(s, f);
+            }),
             time_per_call(&na, reps, |e| nalgebra_cycle(s, &nrows, e)),
             time_per_call(&fa, reps, |e| faer_cycle(s, &frows, e)),
         ),
@@ -753,7 +771,9 @@ fn print_summary(s: &Scenario) {
             s.z_lm[0],
         );
     });
-    let compact = time_per_call(&cf, reps, |f| compact_cycle(s, &ci, f));
+    let compact = time_per_call(&cf, reps, |f| {
+        compact_cycle(s, &ci, f);
+    });
     let (na_cycle, fa_cycle) = (rows[3].2, rows[3].3);
     println!(
         "compact form (host-compact): predict {:.2}us, update_landmark {:.2}us, cycle_10hz {:.2}us = {:.1}x nalgebra, {:.1}x faer",
