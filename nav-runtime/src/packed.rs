@@ -16,10 +16,13 @@
 
 use crate::filter::{FilterError, Outcome};
 use crate::math::Real;
+use simd::{dispatch, Kernel};
 
 mod group;
+mod simd;
 
 pub use group::gated_update_grouped;
+pub use simd::host_kernels_vectorised;
 
 /// Packed index of entry `(i, j)` (either order) of an `n x n` symmetric matrix stored as its
 /// full upper triangle, row by row.
@@ -194,25 +197,41 @@ fn column_by_column<T: Real, const N: usize, const R: usize>(
     p: &[T],
     out: &mut [[T; N]; R],
 ) {
-    let mut cursor = [0usize; R];
-    let mut column = [T::ZERO; N];
-    // Next column any row still has (ascending), until all are used.
-    while let Some(c) = rows
-        .iter()
-        .zip(&cursor)
-        .filter_map(|(row, &at)| row.cols.get(at).copied())
-        .min()
-    {
-        let c = usize::from(c);
-        unpack_column(p, c, &mut column);
-        for ((o, row), at) in out.iter_mut().zip(rows).zip(cursor.iter_mut()) {
-            if row.cols.get(*at).map(|&k| usize::from(k)) != Some(c) {
-                continue;
-            }
-            let f = row.vals.get(*at).copied().unwrap_or(T::ZERO);
-            *at += 1;
-            for (x, &v) in o.iter_mut().zip(&column) {
-                *x += f * v;
+    dispatch(ColumnByColumn { rows, p, out });
+}
+
+/// [`column_by_column`] as a [`Kernel`].
+struct ColumnByColumn<'a, 'r, T, const N: usize, const R: usize> {
+    rows: &'a [SparseRow<'r, T>; R],
+    p: &'a [T],
+    out: &'a mut [[T; N]; R],
+}
+
+impl<T: Real, const N: usize, const R: usize> Kernel for ColumnByColumn<'_, '_, T, N, R> {
+    type Output = ();
+    #[inline(always)]
+    fn run(self) {
+        let Self { rows, p, out } = self;
+        let mut cursor = [0usize; R];
+        let mut column = [T::ZERO; N];
+        // Next column any row still has (ascending), until all are used.
+        while let Some(c) = rows
+            .iter()
+            .zip(&cursor)
+            .filter_map(|(row, &at)| row.cols.get(at).copied())
+            .min()
+        {
+            let c = usize::from(c);
+            unpack_column(p, c, &mut column);
+            for ((o, row), at) in out.iter_mut().zip(rows).zip(cursor.iter_mut()) {
+                if row.cols.get(*at).map(|&k| usize::from(k)) != Some(c) {
+                    continue;
+                }
+                let f = row.vals.get(*at).copied().unwrap_or(T::ZERO);
+                *at += 1;
+                for (x, &v) in o.iter_mut().zip(&column) {
+                    *x += f * v;
+                }
             }
         }
     }
@@ -386,14 +405,50 @@ fn batch_end(cols: &[u16], at: usize, last: usize) -> usize {
 #[inline(never)]
 fn add_columns<T: Real, const N: usize>(out: &mut [T; N], columns: &[[T; N]], w: &[T]) {
     let negated = negated_weights(w);
-    run_passes(
+    dispatch(AddColumns {
+        out: [out],
         columns,
-        &mut OneRow {
-            dst: out,
-            from: 0,
-            w: &negated,
-        },
-    );
+        w: [&negated],
+    });
+}
+
+/// [`add_columns`] (`R = 1`) and [`add_columns_pair`] (`R = 2`) as a [`Kernel`].
+struct AddColumns<'a, T, const N: usize, const R: usize> {
+    out: [&'a mut [T; N]; R],
+    columns: &'a [[T; N]],
+    w: [&'a [T; COLUMN_BATCH]; R],
+}
+
+impl<T: Real, const N: usize, const R: usize> Kernel for AddColumns<'_, T, N, R> {
+    type Output = ();
+    #[inline(always)]
+    fn run(self) {
+        let Self {
+            mut out,
+            columns,
+            w,
+        } = self;
+        match (out.as_mut_slice(), w.as_slice()) {
+            ([dst], [w]) => run_passes(
+                columns,
+                &mut OneRow {
+                    dst: &mut dst[..],
+                    from: 0,
+                    w: &w[..],
+                },
+            ),
+            ([upper, lower], [wu, wl]) => run_passes(
+                columns,
+                &mut TwoRows {
+                    upper: &mut upper[..],
+                    lower: &mut lower[..],
+                    from: 0,
+                    w: [&wu[..], &wl[..]],
+                },
+            ),
+            _ => {}
+        }
+    }
 }
 
 /// [`add_columns`] into two outputs with their own weights, each column value loaded once.
@@ -406,15 +461,11 @@ fn add_columns_pair<T: Real, const N: usize>(
     w_next: &[T],
 ) {
     let (negated, negated_next) = (negated_weights(w), negated_weights(w_next));
-    run_passes(
+    dispatch(AddColumns {
+        out: [out, out_next],
         columns,
-        &mut TwoRows {
-            upper: out,
-            lower: out_next,
-            from: 0,
-            w: [&negated, &negated_next],
-        },
-    );
+        w: [&negated, &negated_next],
+    });
 }
 
 /// `-w`, for the subtracting kernels to add.
@@ -735,12 +786,27 @@ fn correct_first<T: Real, const N: usize, const L: usize, const D: usize>(
             *ck = if k < len { *ck * sk } else { T::ZERO };
         }
     }
-    // Two rows at a time (a landmark's two components): each term value loaded once.
-    for (ap, cp) in a.chunks_mut(2).zip(c.chunks(2)) {
-        match (ap, cp) {
-            ([a0, a1], [c0, c1]) => subtract_terms_pair(a0, a1, 0, terms, c0, c1),
-            ([a0], [c0]) => subtract_terms(a0, 0, terms, c0),
-            _ => {}
+    dispatch(Correct { a, c: &c, terms });
+}
+
+/// The subtraction of [`correct_first`] as a [`Kernel`].
+struct Correct<'a, T, const N: usize, const L: usize, const D: usize> {
+    a: &'a mut [[T; N]; D],
+    c: &'a [[T; L]; D],
+    terms: &'a [[T; N]; L],
+}
+
+impl<T: Real, const N: usize, const L: usize, const D: usize> Kernel for Correct<'_, T, N, L, D> {
+    type Output = ();
+    #[inline(always)]
+    fn run(self) {
+        // Two rows at a time (a landmark's two components): each term value loaded once.
+        for (ap, cp) in self.a.chunks_mut(2).zip(self.c.chunks(2)) {
+            match (ap, cp) {
+                ([a0, a1], [c0, c1]) => subtract_terms_pair(a0, a1, 0, self.terms, c0, c1),
+                ([a0], [c0]) => subtract_terms(a0, 0, self.terms, c0),
+                _ => {}
+            }
         }
     }
 }
@@ -790,7 +856,7 @@ fn row_products<T: Real, const N: usize, const L: usize, const D: usize>(
 
 /// `dst[j - from] -= sum_k w_k terms_k[j]` for `j` in `from..N`, `dst` being that run (a row
 /// of the packed triangle, or a whole vector).
-#[inline]
+#[inline(always)]
 fn subtract_terms<T: Real, const N: usize, const D: usize>(
     dst: &mut [T],
     from: usize,
@@ -803,7 +869,7 @@ fn subtract_terms<T: Real, const N: usize, const D: usize>(
 /// [`subtract_terms`] on two runs at once, `upper` with weights `w_upper` and `lower` with
 /// `w_lower`, both over `j` in `from..N`: each term's value is loaded once for both (on a
 /// scalar FPU that is a load per two multiply-adds instead of one).
-#[inline]
+#[inline(always)]
 fn subtract_terms_pair<T: Real, const N: usize, const D: usize>(
     upper: &mut [T],
     lower: &mut [T],
@@ -825,6 +891,33 @@ fn subtract_terms_pair<T: Real, const N: usize, const D: usize>(
 /// rows per pass (rows `i` and `i + 1` share their columns `j > i`, so each term value serves
 /// both); a row whose weights are all zero is skipped, nothing in it can change.
 fn subtract_from_triangle<T: Real, const N: usize, const D: usize>(
+    p: &mut [T],
+    terms: &[[T; N]; D],
+    weights: impl Fn(usize) -> [T; D],
+) {
+    dispatch(Triangle { p, terms, weights });
+}
+
+/// [`subtract_from_triangle`] as a [`Kernel`].
+struct Triangle<'a, T, const N: usize, const D: usize, W> {
+    p: &'a mut [T],
+    terms: &'a [[T; N]; D],
+    weights: W,
+}
+
+impl<T: Real, const N: usize, const D: usize, W: Fn(usize) -> [T; D]> Kernel
+    for Triangle<'_, T, N, D, W>
+{
+    type Output = ();
+    #[inline(always)]
+    fn run(self) {
+        triangle_pass(self.p, self.terms, self.weights);
+    }
+}
+
+/// The pass of [`subtract_from_triangle`].
+#[inline(always)]
+fn triangle_pass<T: Real, const N: usize, const D: usize>(
     p: &mut [T],
     terms: &[[T; N]; D],
     weights: impl Fn(usize) -> [T; D],
@@ -1609,6 +1702,104 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The kernels [`simd::dispatch`] runs with AVX2 (on a CPU with it) give the bits of the
+    /// form compiled for the build's target, at a size whose rows leave vector remainders.
+    #[test]
+    fn the_dispatched_kernels_give_the_plain_kernels_bits() {
+        const M: usize = 23;
+        const K: usize = 16;
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let terms: [[f64; M]; K] = core::array::from_fn(|_| core::array::from_fn(|_| next()));
+        let p0: Vec<f64> = (0..packed_len(M)).map(|_| next()).collect();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let weights = |i: usize| -> [f64; K] { core::array::from_fn(|k| 0.37 * terms[k][i]) };
+
+        // The flush's pass over the triangle.
+        let mut plain = p0.clone();
+        Triangle {
+            p: &mut plain,
+            terms: &terms,
+            weights,
+        }
+        .run();
+        let mut dispatched = p0.clone();
+        subtract_from_triangle(&mut dispatched, &terms, weights);
+        assert_ne!(bits(&plain), bits(&p0));
+        assert_eq!(bits(&dispatched), bits(&plain));
+
+        // `P h^T` over shared columns, two rows.
+        let columns: [[f64; M]; 7] = core::array::from_fn(|k| terms[k]);
+        let (w0, w1): ([f64; COLUMN_BATCH], [f64; COLUMN_BATCH]) = (
+            core::array::from_fn(|_| next()),
+            core::array::from_fn(|_| next()),
+        );
+        let (mut a0, mut a1) = ([0.5; M], [-0.25; M]);
+        AddColumns {
+            out: [&mut a0, &mut a1],
+            columns: &columns,
+            w: [&w0, &w1],
+        }
+        .run();
+        let (mut b0, mut b1) = ([0.5; M], [-0.25; M]);
+        dispatch(AddColumns {
+            out: [&mut b0, &mut b1],
+            columns: &columns,
+            w: [&w0, &w1],
+        });
+        assert_eq!(bits(&b0), bits(&a0));
+        assert_eq!(bits(&b1), bits(&a1));
+
+        // The gain correction by held terms.
+        let c: [[f64; K]; 2] = [
+            core::array::from_fn(|_| next()),
+            core::array::from_fn(|_| next()),
+        ];
+        let mut plain = [a0, a1];
+        Correct {
+            a: &mut plain,
+            c: &c,
+            terms: &terms,
+        }
+        .run();
+        let mut dispatched = [a0, a1];
+        dispatch(Correct {
+            a: &mut dispatched,
+            c: &c,
+            terms: &terms,
+        });
+        assert_eq!(bits(dispatched.as_flattened()), bits(plain.as_flattened()));
+
+        // `P h^T` column by column (rows over different columns).
+        let (v0, v1) = ([next(), next(), next()], [next(), next()]);
+        let rows = [
+            SparseRow {
+                cols: &[0, 5, 22],
+                vals: &v0,
+            },
+            SparseRow {
+                cols: &[3, 5],
+                vals: &v1,
+            },
+        ];
+        let mut plain = [[0.0; M]; 2];
+        ColumnByColumn {
+            rows: &rows,
+            p: &p0,
+            out: &mut plain,
+        }
+        .run();
+        let mut dispatched = [[0.0; M]; 2];
+        column_by_column(&rows, &p0, &mut dispatched);
+        assert_ne!(plain, [[0.0; M]; 2]);
+        assert_eq!(bits(dispatched.as_flattened()), bits(plain.as_flattened()));
     }
 
     #[test]

@@ -14,7 +14,9 @@
 //! downdate, per component. Each timed call starts from a copy of the same state (copies are
 //! made outside the timing by criterion's `iter_batched_ref`). The compact filter's state is
 //! its steady state at 10 Hz, holding the previous cycle's covariance downdates, so that a
-//! timed cycle applies as many of them as it holds back (`compact_filter`).
+//! timed cycle applies as many of them as it holds back (`compact_filter`). The generated
+//! filters' covariance kernels run compiled with AVX2 where the CPU has it (detected at run
+//! time, as nalgebra's and faer's products do; the summary says which).
 
 #[path = "../common/mod.rs"]
 mod common;
@@ -784,6 +786,14 @@ fn print_summary(s: &Scenario) {
         fa_cycle.as_secs_f64() / compact.as_secs_f64()
     );
     println!("targets per 10 Hz cycle: >= 10x nalgebra, >= 4x faer");
+    println!(
+        "covariance kernels: {}",
+        if nav_runtime::packed::host_kernels_vectorised() {
+            "compiled with AVX2 (this CPU has it: detected at run time)"
+        } else {
+            "as compiled for the build's target (this CPU lacks AVX2)"
+        }
+    );
     let bytes = |real: usize| (gen::N_STATES + gen::N_COV) * real;
     println!(
         "RAM of the generated filter state (x + packed P): host f64 {} bytes ({} + {}), \

@@ -21,6 +21,7 @@
 //! ([`Pending::entry`]). It holds at most `K` components, the held terms' own bound, and a
 //! strong update applies it at once, as it does them.
 
+use super::simd::{dispatch, Kernel};
 use super::{
     all_finite, correct_by_terms, gate_then_sequence, gated_update, same_columns,
     scaled_innovations, subtract_from_triangle, subtract_terms, unpack_column, Pending,
@@ -234,6 +235,7 @@ impl<T: Real, const N: usize, const G: usize> Group<T, N, G> {
     }
 }
 
+#[inline(always)]
 fn dot<T: Real, const G: usize>(a: &[T; G], b: &[T; G]) -> T {
     let mut s = T::ZERO;
     for (&x, &y) in a.iter().zip(b) {
@@ -242,8 +244,16 @@ fn dot<T: Real, const G: usize>(a: &[T; G], b: &[T; G]) -> T {
     s
 }
 
+#[inline(always)]
 fn mat_vec<T: Real, const G: usize>(m: &[[T; G]; G], v: &[T; G]) -> [T; G] {
-    m.each_ref().map(|row| dot(row, v))
+    // A loop rather than `each_ref().map`: that calls out of line to an array builder, which
+    // in the block's pass over P (a product per row) ran without the kernel's vector
+    // instructions.
+    let mut out = [T::ZERO; G];
+    for (o, row) in out.iter_mut().zip(m) {
+        *o = dot(row, v);
+    }
+    out
 }
 
 /// `dst[j - from] -= sum_a w_a c_a[j]`: the flush kernel over the block's columns, compiled
@@ -255,7 +265,23 @@ fn subtract_columns<T: Real, const N: usize, const G: usize>(
     c: &[[T; N]; G],
     w: &[T; G],
 ) {
-    subtract_terms(dst, from, c, w);
+    dispatch(Columns { dst, from, c, w });
+}
+
+/// [`subtract_columns`] as a [`Kernel`].
+struct Columns<'a, T, const N: usize, const G: usize> {
+    dst: &'a mut [T],
+    from: usize,
+    c: &'a [[T; N]; G],
+    w: &'a [T; G],
+}
+
+impl<T: Real, const N: usize, const G: usize> Kernel for Columns<'_, T, N, G> {
+    type Output = ();
+    #[inline(always)]
+    fn run(self) {
+        subtract_terms(self.dst, self.from, self.c, self.w);
+    }
 }
 
 /// `C v` (the columns `c[a]` weighted by `v[a]`).
