@@ -7,7 +7,7 @@
 // no_std unless the `std` feature is on; unit tests always have std (for printing figures).
 #![cfg_attr(not(any(feature = "std", test)), no_std)]
 // Unsafe code is denied except one audited FPU instruction (`math::sqrtf`) and the call of the
-// kernels compiled with AVX2 once the CPU is known to have it (`packed::simd`).
+// kernels compiled with AVX2 once the CPU is known to have it (`packed::avx2`).
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 

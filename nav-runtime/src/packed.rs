@@ -16,13 +16,13 @@
 
 use crate::filter::{FilterError, Outcome};
 use crate::math::Real;
-use simd::{dispatch, Kernel};
+use avx2::{dispatch, Kernel};
 
+mod avx2;
 mod group;
-mod simd;
 
+pub use avx2::host_kernels_use_avx2;
 pub use group::gated_update_grouped;
-pub use simd::host_kernels_vectorised;
 
 /// Packed index of entry `(i, j)` (either order) of an `n x n` symmetric matrix stored as its
 /// full upper triangle, row by row.
@@ -412,7 +412,8 @@ fn add_columns<T: Real, const N: usize>(out: &mut [T; N], columns: &[[T; N]], w:
     });
 }
 
-/// [`add_columns`] (`R = 1`) and [`add_columns_pair`] (`R = 2`) as a [`Kernel`].
+/// The pass of [`add_columns`] (`R = 1`) and [`add_columns_pair`] (`R = 2`) as a [`Kernel`]:
+/// `out[r] -= sum_k w[r][k] columns[k]` (they hand it their weights negated).
 struct AddColumns<'a, T, const N: usize, const R: usize> {
     out: [&'a mut [T; N]; R],
     columns: &'a [[T; N]],
@@ -423,6 +424,7 @@ impl<T: Real, const N: usize, const R: usize> Kernel for AddColumns<'_, T, N, R>
     type Output = ();
     #[inline(always)]
     fn run(self) {
+        const { assert!(R == 1 || R == 2, "one output or a pair of them") };
         let Self {
             mut out,
             columns,
@@ -856,6 +858,8 @@ fn row_products<T: Real, const N: usize, const L: usize, const D: usize>(
 
 /// `dst[j - from] -= sum_k w_k terms_k[j]` for `j` in `from..N`, `dst` being that run (a row
 /// of the packed triangle, or a whole vector).
+// Always inlined, so that it is compiled with its caller's AVX2 ([`Kernel`]; on the
+// Cortex-M7 the filter cycle counts the same as with `inline`).
 #[inline(always)]
 fn subtract_terms<T: Real, const N: usize, const D: usize>(
     dst: &mut [T],
@@ -869,6 +873,7 @@ fn subtract_terms<T: Real, const N: usize, const D: usize>(
 /// [`subtract_terms`] on two runs at once, `upper` with weights `w_upper` and `lower` with
 /// `w_lower`, both over `j` in `from..N`: each term's value is loaded once for both (on a
 /// scalar FPU that is a load per two multiply-adds instead of one).
+// As for [`subtract_terms`].
 #[inline(always)]
 fn subtract_terms_pair<T: Real, const N: usize, const D: usize>(
     upper: &mut [T],
@@ -1704,12 +1709,37 @@ mod tests {
         }
     }
 
-    /// The kernels [`simd::dispatch`] runs with AVX2 (on a CPU with it) give the bits of the
-    /// form compiled for the build's target, at a size whose rows leave vector remainders.
+    /// Runs the kernel `$kernel` builds from `$out` (a copy of `$start`) through [`dispatch`]
+    /// and checks it against `$reference` (the same arithmetic written as textbook loops):
+    /// the same bits, and a change.
+    macro_rules! same_bits {
+        ($start:expr, $reference:expr, |$out:ident| $kernel:expr) => {{
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let start = $start;
+            let mut dispatched = start.clone();
+            {
+                let $out = &mut dispatched;
+                dispatch($kernel);
+            }
+            let mut reference = start.clone();
+            $reference(&mut reference);
+            assert_ne!(bits(reference.as_flattened()), bits(start.as_flattened()));
+            assert_eq!(
+                bits(dispatched.as_flattened()),
+                bits(reference.as_flattened())
+            );
+        }};
+    }
+
+    /// The covariance kernels, run as [`dispatch`] runs them (compiled with AVX2 on a CPU
+    /// with it; the release profile is the one whose loops are vectorised), give the bits of
+    /// the textbook loops over the same products in the same order: every term in order,
+    /// entry by entry. At a size whose rows leave vector remainders.
     #[test]
-    fn the_dispatched_kernels_give_the_plain_kernels_bits() {
+    fn the_kernels_give_the_textbook_loops_bits() {
         const M: usize = 23;
         const K: usize = 16;
+        println!("kernels with AVX2: {}", host_kernels_use_avx2());
         let mut state = 0x2545_f491_4f6c_dd1d_u64;
         let mut next = move || {
             state ^= state << 13;
@@ -1718,88 +1748,143 @@ mod tests {
             (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
         let terms: [[f64; M]; K] = core::array::from_fn(|_| core::array::from_fn(|_| next()));
-        let p0: Vec<f64> = (0..packed_len(M)).map(|_| next()).collect();
-        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        let weights = |i: usize| -> [f64; K] { core::array::from_fn(|k| 0.37 * terms[k][i]) };
+        let p0: [[f64; 1]; packed_len(M)] = core::array::from_fn(|_| [next()]);
+        // Rows 4 and 5 have no weight: the pass skips them (and pairs the rows around them
+        // differently).
+        let weights = |i: usize| -> [f64; K] {
+            core::array::from_fn(|k| {
+                if i == 4 || i == 5 {
+                    0.0
+                } else {
+                    0.37 * terms[k][i]
+                }
+            })
+        };
+        let w: [[f64; COLUMN_BATCH]; 2] =
+            core::array::from_fn(|_| core::array::from_fn(|_| next()));
+        let c: [[f64; K]; 2] = core::array::from_fn(|_| core::array::from_fn(|_| next()));
+        let columns: [[f64; M]; 7] = core::array::from_fn(|k| terms[k]);
+        let a: [[f64; M]; 2] = core::array::from_fn(|_| core::array::from_fn(|_| next()));
+        // out[r][j] -= sum_k weight[r][k] vectors[k][j], term by term.
+        fn subtract<const L: usize>(out: &mut [f64], from: usize, vectors: &[[f64; L]], w: &[f64]) {
+            for (j, o) in (from..).zip(out.iter_mut()) {
+                for (v, &wk) in vectors.iter().zip(w) {
+                    *o -= wk * v[j];
+                }
+            }
+        }
 
         // The flush's pass over the triangle.
-        let mut plain = p0.clone();
-        Triangle {
-            p: &mut plain,
-            terms: &terms,
-            weights,
-        }
-        .run();
-        let mut dispatched = p0.clone();
-        subtract_from_triangle(&mut dispatched, &terms, weights);
-        assert_ne!(bits(&plain), bits(&p0));
-        assert_eq!(bits(&dispatched), bits(&plain));
-
-        // `P h^T` over shared columns, two rows.
-        let columns: [[f64; M]; 7] = core::array::from_fn(|k| terms[k]);
-        let (w0, w1): ([f64; COLUMN_BATCH], [f64; COLUMN_BATCH]) = (
-            core::array::from_fn(|_| next()),
-            core::array::from_fn(|_| next()),
+        same_bits!(
+            p0,
+            |p: &mut [[f64; 1]; packed_len(M)]| for i in 0..M {
+                let g = weights(i);
+                if g.iter().any(|&v| v != 0.0) {
+                    let row = packed_index(M, i, i)..packed_index(M, i, i) + M - i;
+                    subtract(&mut p.as_flattened_mut()[row], i, &terms, &g);
+                }
+            },
+            |p| Triangle {
+                p: p.as_flattened_mut(),
+                terms: &terms,
+                weights,
+            }
         );
-        let (mut a0, mut a1) = ([0.5; M], [-0.25; M]);
-        AddColumns {
-            out: [&mut a0, &mut a1],
-            columns: &columns,
-            w: [&w0, &w1],
-        }
-        .run();
-        let (mut b0, mut b1) = ([0.5; M], [-0.25; M]);
-        dispatch(AddColumns {
-            out: [&mut b0, &mut b1],
-            columns: &columns,
-            w: [&w0, &w1],
-        });
-        assert_eq!(bits(&b0), bits(&a0));
-        assert_eq!(bits(&b1), bits(&a1));
-
-        // The gain correction by held terms.
-        let c: [[f64; K]; 2] = [
-            core::array::from_fn(|_| next()),
-            core::array::from_fn(|_| next()),
-        ];
-        let mut plain = [a0, a1];
-        Correct {
-            a: &mut plain,
-            c: &c,
-            terms: &terms,
-        }
-        .run();
-        let mut dispatched = [a0, a1];
-        dispatch(Correct {
-            a: &mut dispatched,
-            c: &c,
-            terms: &terms,
-        });
-        assert_eq!(bits(dispatched.as_flattened()), bits(plain.as_flattened()));
-
-        // `P h^T` column by column (rows over different columns).
+        // `P h^T` over shared columns, two rows and one (the pass subtracts: `add_columns`
+        // hands it negated weights).
+        let add = |out: &mut [f64; M], w: &[f64]| subtract(out, 0, &columns, w);
+        same_bits!(
+            a,
+            |out: &mut [[f64; M]; 2]| {
+                add(&mut out[0], &w[0]);
+                add(&mut out[1], &w[1]);
+            },
+            |out| {
+                let [o0, o1] = out;
+                AddColumns {
+                    out: [o0, o1],
+                    columns: &columns,
+                    w: [&w[0], &w[1]],
+                }
+            }
+        );
+        same_bits!(
+            [a[0]],
+            |out: &mut [[f64; M]; 1]| add(&mut out[0], &w[0]),
+            |out| {
+                let [o0] = out;
+                AddColumns {
+                    out: [o0],
+                    columns: &columns,
+                    w: [&w[0]],
+                }
+            }
+        );
+        // The gain correction by held terms, two rows and one.
+        same_bits!(
+            a,
+            |out: &mut [[f64; M]; 2]| for (o, cr) in out.iter_mut().zip(&c) {
+                subtract(o, 0, &terms, cr);
+            },
+            |out| Correct {
+                a: out,
+                c: &c,
+                terms: &terms,
+            }
+        );
+        same_bits!(
+            [a[0]],
+            |out: &mut [[f64; M]; 1]| subtract(&mut out[0], 0, &terms, &c[0]),
+            |out| Correct {
+                a: out,
+                c: &[c[0]],
+                terms: &terms,
+            }
+        );
+        // `P h^T` column by column (rows over different columns; columns ascending).
         let (v0, v1) = ([next(), next(), next()], [next(), next()]);
+        let (c0, c1) = ([0u16, 5, 22], [3u16, 5]);
         let rows = [
             SparseRow {
-                cols: &[0, 5, 22],
+                cols: &c0,
                 vals: &v0,
             },
             SparseRow {
-                cols: &[3, 5],
+                cols: &c1,
                 vals: &v1,
             },
         ];
-        let mut plain = [[0.0; M]; 2];
-        ColumnByColumn {
-            rows: &rows,
-            p: &p0,
-            out: &mut plain,
-        }
-        .run();
-        let mut dispatched = [[0.0; M]; 2];
-        column_by_column(&rows, &p0, &mut dispatched);
-        assert_ne!(plain, [[0.0; M]; 2]);
-        assert_eq!(bits(dispatched.as_flattened()), bits(plain.as_flattened()));
+        let entry = |j: usize, k: usize| p0[packed_index(M, j.min(k), j.max(k))][0];
+        same_bits!(
+            [[0.0; M]; 2],
+            |out: &mut [[f64; M]; 2]| {
+                for (o, (cols, vals)) in out.iter_mut().zip([(&c0[..], &v0[..]), (&c1, &v1)]) {
+                    for (j, oj) in o.iter_mut().enumerate() {
+                        for (&k, &f) in cols.iter().zip(vals) {
+                            *oj += f * entry(j, usize::from(k));
+                        }
+                    }
+                }
+            },
+            |out| ColumnByColumn {
+                rows: &rows,
+                p: p0.as_flattened(),
+                out,
+            }
+        );
+        // The grouped block's columns, from entry 2 on.
+        let g: [f64; 6] = core::array::from_fn(|_| next());
+        let block: [[f64; M]; 6] = core::array::from_fn(|k| terms[k]);
+        same_bits!(
+            a,
+            |out: &mut [[f64; M]; 2]| subtract(&mut out[0][2..], 2, &block, &g),
+            |out| group::Columns {
+                dst: &mut out[0][2..],
+                from: 2,
+                c: &block,
+                w: &g,
+            }
+        );
     }
 
     #[test]

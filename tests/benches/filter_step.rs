@@ -788,10 +788,10 @@ fn print_summary(s: &Scenario) {
     println!("targets per 10 Hz cycle: >= 10x nalgebra, >= 4x faer");
     println!(
         "covariance kernels: {}",
-        if nav_runtime::packed::host_kernels_vectorised() {
+        if nav_runtime::packed::host_kernels_use_avx2() {
             "compiled with AVX2 (this CPU has it: detected at run time)"
         } else {
-            "as compiled for the build's target (this CPU lacks AVX2)"
+            "as compiled for the build's target (no std feature, not x86-64, or no AVX2)"
         }
     );
     let bytes = |real: usize| (gen::N_STATES + gen::N_COV) * real;

@@ -21,7 +21,7 @@
 //! ([`Pending::entry`]). It holds at most `K` components, the held terms' own bound, and a
 //! strong update applies it at once, as it does them.
 
-use super::simd::{dispatch, Kernel};
+use super::avx2::{dispatch, Kernel};
 use super::{
     all_finite, correct_by_terms, gate_then_sequence, gated_update, same_columns,
     scaled_innovations, subtract_from_triangle, subtract_terms, unpack_column, Pending,
@@ -246,9 +246,10 @@ fn dot<T: Real, const G: usize>(a: &[T; G], b: &[T; G]) -> T {
 
 #[inline(always)]
 fn mat_vec<T: Real, const G: usize>(m: &[[T; G]; G], v: &[T; G]) -> [T; G] {
-    // A loop rather than `each_ref().map`: that calls out of line to an array builder, which
-    // in the block's pass over P (a product per row) ran without the kernel's vector
-    // instructions.
+    // A loop: `each_ref().map` called out of line to an array builder on the host, which in
+    // the block's pass over P (a product per row) ran without the kernel's AVX2 (host cycle
+    // -2.5 % instructions). Cortex-M7: +295 instructions per filter cycle against the
+    // combinator before the kernels became `Kernel`s; with them, the combinator costs 3,400.
     let mut out = [T::ZERO; G];
     for (o, row) in out.iter_mut().zip(m) {
         *o = dot(row, v);
@@ -257,7 +258,8 @@ fn mat_vec<T: Real, const G: usize>(m: &[[T; G]; G], v: &[T; G]) -> [T; G] {
 }
 
 /// `dst[j - from] -= sum_a w_a c_a[j]`: the flush kernel over the block's columns, compiled
-/// once for every use (a row of P, a gain correction, a gain vector).
+/// once for every use (a row of P, a gain correction, a gain vector; and once more with AVX2
+/// on x86-64 hosts with `std`, see `avx2`).
 #[inline(never)]
 fn subtract_columns<T: Real, const N: usize, const G: usize>(
     dst: &mut [T],
@@ -269,11 +271,11 @@ fn subtract_columns<T: Real, const N: usize, const G: usize>(
 }
 
 /// [`subtract_columns`] as a [`Kernel`].
-struct Columns<'a, T, const N: usize, const G: usize> {
-    dst: &'a mut [T],
-    from: usize,
-    c: &'a [[T; N]; G],
-    w: &'a [T; G],
+pub(super) struct Columns<'a, T, const N: usize, const G: usize> {
+    pub(super) dst: &'a mut [T],
+    pub(super) from: usize,
+    pub(super) c: &'a [[T; N]; G],
+    pub(super) w: &'a [T; G],
 }
 
 impl<T: Real, const N: usize, const G: usize> Kernel for Columns<'_, T, N, G> {

@@ -1,4 +1,4 @@
-//! The host CPU's AVX2 for the covariance kernels, when it has it.
+//! The covariance kernels in a second form compiled with AVX2, run when the host CPU has it.
 //!
 //! A host build targets baseline x86-64 (SSE2: two `f64` lanes, two-operand instructions)
 //! unless told otherwise, and a library cannot change that for the binary it is linked into.
@@ -17,22 +17,27 @@
 //! is proven to), because the first pseudorange's update is ill-conditioned (a variance of
 //! 1e10 m^2 collapsing to a few m^2) and only the same rounding keeps the two together there.
 
-/// A kernel for [`dispatch`]: run in a context compiled with or without AVX2, so it must be
-/// inlined into it.
+/// A kernel for [`dispatch`]. Its [`Kernel::run`] must be `#[inline(always)]`, and so must
+/// everything it calls that does the work: a function left out of line is compiled once,
+/// without AVX2, whoever calls it (nothing checks this; `objdump` of a bench binary shows it:
+/// every `with_avx2` copy should call nothing and use `ymm` registers).
 pub(super) trait Kernel {
     /// What the kernel returns.
     type Output;
-    /// Runs the kernel (always inlined: it is compiled with its caller's features).
+    /// Runs the kernel (`#[inline(always)]`: see the trait).
     fn run(self) -> Self::Output;
 }
 
-/// Runs `kernel` compiled with AVX2 when the CPU has it ([`host_kernels_vectorised`]), else as
-/// compiled for the build's target.
+/// Runs `kernel` compiled with AVX2 when the CPU has it ([`host_kernels_use_avx2`]), else as
+/// compiled for the build's target (which may already include AVX2: then there is nothing to
+/// detect).
 #[inline(always)]
 pub(super) fn dispatch<K: Kernel>(kernel: K) -> K::Output {
     #[cfg(all(any(feature = "std", test), target_arch = "x86_64"))]
-    if host_kernels_vectorised() {
-        // SAFETY: the CPU has the feature the function is compiled with (just detected).
+    if !cfg!(target_feature = "avx2") && detected() {
+        // SAFETY: `with_avx2` needs the CPU to have AVX2, and the detection says it has (it
+        // also checks that the OS saves the 256-bit registers). The kernel takes and returns
+        // no vector values, so the two functions' calling conventions agree.
         #[allow(unsafe_code)]
         return unsafe { with_avx2(kernel) };
     }
@@ -46,17 +51,21 @@ fn with_avx2<K: Kernel>(kernel: K) -> K::Output {
     kernel.run()
 }
 
-/// Whether the covariance kernels of [`crate::packed`] run compiled with AVX2 on this CPU:
-/// on x86-64 with the `std` feature, when the CPU has it (the detection is cached, one load
-/// per call). Benchmarks print it: their figures depend on it.
+/// `std`'s detection of AVX2 (cached: one load per call).
+#[cfg(all(any(feature = "std", test), target_arch = "x86_64"))]
+#[inline(always)]
+fn detected() -> bool {
+    std::is_x86_feature_detected!("avx2")
+}
+
+/// Whether the covariance kernels of [`crate::packed`] run compiled with AVX2 here: when the
+/// build targets AVX2, or on x86-64 with the `std` feature when the CPU has it. Benchmarks
+/// print it: their figures depend on it.
 #[inline]
-pub fn host_kernels_vectorised() -> bool {
+pub fn host_kernels_use_avx2() -> bool {
     #[cfg(all(any(feature = "std", test), target_arch = "x86_64"))]
-    {
-        std::is_x86_feature_detected!("avx2")
+    if detected() {
+        return true;
     }
-    #[cfg(not(all(any(feature = "std", test), target_arch = "x86_64")))]
-    {
-        false
-    }
+    cfg!(target_feature = "avx2")
 }
