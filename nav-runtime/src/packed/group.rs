@@ -607,6 +607,50 @@ mod tests {
         same(&sequence::<4>(false, 6), &reference);
     }
 
+    /// A strong update over the basis (noise far below its innovation variance: `r / s` under
+    /// `f64`'s `STRONG_UPDATE`) applies the open block at once, as the ordinary path applies
+    /// its held terms: nothing is held afterwards (the block's state step is in `x`), and both
+    /// paths give the same covariance and state.
+    #[test]
+    fn a_strong_grouped_update_applies_the_block_at_once() {
+        let weak = [row(&[0, 3], &[1.0, -0.4], 6.0)];
+        let strong = [row(&[0, 1, 3], &[0.3, 1.0, 0.5], 1e-6)];
+        let run = |grouped: bool| {
+            let mut p = pack(&spd());
+            let mut x = [0.0; N];
+            let mut pending = Pending::<f64, N, 16, 3>::new();
+            for (rows, z) in [(&weak, 0.2), (&strong, -0.1)] {
+                let y = innovations(rows, &pending, &x, [z]);
+                let out = if grouped {
+                    gated_update_grouped(&mut p, &mut pending, &mut x, rows, y, 1e9, &BASIS)
+                } else {
+                    gated_update(&mut p, &mut pending, &mut x, rows, y, 1e9)
+                }
+                .expect("accepted");
+                assert!(out.accepted);
+                if z > 0.0 {
+                    // The weak update is held: in the block, or as a term.
+                    assert_eq!(pending.holds_group(), grouped);
+                    assert!(!pending.is_empty() || grouped);
+                }
+            }
+            (p, x, pending)
+        };
+        let (p_grouped, x_grouped, held) = run(true);
+        assert!(held.is_empty() && !held.holds_group() && !held.holds_state_step());
+        let (p_ordinary, x_ordinary, held) = run(false);
+        assert!(held.is_empty());
+        close(&unpack(&p_grouped), &unpack(&p_ordinary));
+        for i in 0..N {
+            assert!(
+                (x_grouped[i] - x_ordinary[i]).abs() < 1e-12,
+                "x{i}: {} vs {}",
+                x_grouped[i],
+                x_ordinary[i]
+            );
+        }
+    }
+
     #[test]
     fn a_rejected_or_bad_grouped_update_changes_nothing() {
         let one = [row(&[0, 3], &[1.0, -0.4], 6.0)];
