@@ -3,7 +3,10 @@
 //! landmark) and per 10 Hz cycle (predict + 8 pseudorange + 8 pseudorange-rate + 8 landmark
 //! updates); prints the speed-up ratios and the RAM of the generated filter's state.
 //!
-//! Run: `CARGO_TARGET_DIR=... cargo bench -p navsynth-tests --bench filter_step`.
+//! Run: `CARGO_TARGET_DIR=... cargo bench -p navsynth-tests --bench filter_step`. With
+//! `FILTER_STEP_LOOP=compact|nalgebra|faer` (and `FILTER_STEP_CYCLES=N`) the binary runs a
+//! plain loop of one filter's cycles for a profiler instead (`scripts/count-flops.sh` counts
+//! their flops under callgrind).
 //!
 //! The dense filters are given their numeric F, Q~ = G q G^T, H rows and predicted values for
 //! free (evaluated once, outside the timing, from `nav_synth::derive` at one operating point),
@@ -807,7 +810,64 @@ fn print_summary(s: &Scenario) {
     );
 }
 
+/// Runs `cycles` 10 Hz cycles of one filter (`compact`, `nalgebra` or `faer`), each from a
+/// copy of the same state, for a profiler: `scripts/count-flops.sh` runs it under callgrind,
+/// collecting inside [`profiled_cycle`] only, so neither the set-up (the compact filter's
+/// warm-up cycles among it) nor the copies are counted.
+fn cycle_loop(s: &Scenario, filter: &str, cycles: usize) {
+    match filter {
+        "compact" => {
+            let ci = compact_inputs(&s.inputs);
+            let start = compact_filter(s, &ci);
+            for _ in 0..cycles {
+                profiled_cycle(&mut start.clone(), |f| {
+                    black_box(compact_cycle(s, &ci, f));
+                });
+            }
+        }
+        "nalgebra" => {
+            let rows = nalgebra_rows(s);
+            let start = NalgebraEkf::new(&s.filter);
+            for _ in 0..cycles {
+                profiled_cycle(&mut start.clone(), |e| nalgebra_cycle(s, &rows, e));
+            }
+        }
+        "faer" => {
+            let rows = faer_rows(s);
+            let start = FaerEkf::new(&NalgebraEkf::new(&s.filter));
+            for _ in 0..cycles {
+                profiled_cycle(&mut start.clone(), |e| faer_cycle(s, &rows, e));
+            }
+        }
+        other => unreachable!("FILTER_STEP_LOOP={other} is checked in main"),
+    }
+}
+
+/// One cycle of [`cycle_loop`]: never inlined, so that a profiler can collect inside it.
+#[inline(never)]
+fn profiled_cycle<S>(state: &mut S, cycle: impl FnOnce(&mut S)) {
+    cycle(black_box(state));
+    black_box(state);
+}
+
 fn main() {
+    // `FILTER_STEP_LOOP=compact|nalgebra|faer [FILTER_STEP_CYCLES=N]`: a plain loop of cycles
+    // for a profiler instead of the benchmarks (checked before the scenario is built).
+    if let Ok(filter) = std::env::var("FILTER_STEP_LOOP") {
+        if !["compact", "nalgebra", "faer"].contains(&filter.as_str()) {
+            eprintln!("FILTER_STEP_LOOP={filter}: expected compact, nalgebra or faer");
+            std::process::exit(2);
+        }
+        let cycles = match std::env::var("FILTER_STEP_CYCLES") {
+            Err(_) => 1000,
+            Ok(v) => v.parse().unwrap_or_else(|_| {
+                eprintln!("FILTER_STEP_CYCLES={v}: expected a number of cycles");
+                std::process::exit(2);
+            }),
+        };
+        cycle_loop(&scenario(), &filter, cycles);
+        return;
+    }
     let s = scenario();
     let mut c = Criterion::default().configure_from_args();
     benches(&mut c, &s);
