@@ -16,7 +16,7 @@
 # Valgrind has no AVX-512: under it nalgebra's and faer's products take their AVX2 paths.
 # The counts are of those paths; natively they differ slightly (nalgebra's AVX-512 kernel
 # multiplies instead of a multiply-add in its beta = 0 epilogue: 1,125,395 flops a cycle
-# instead of 1,134,611, -0.8%). The rate a filter reaches natively is its flops divided by
+# instead of 1,134,611, -0.8%; faer's native AVX-512 count was not checked). The rate a filter reaches natively is its flops divided by
 # its time from the bench summary (`cargo bench -p navsynth-tests --bench filter_step --
 # none`); the CPU's peak rates for the instruction mixes involved are printed by `cargo bench
 # -p navsynth-tests --bench fp_peak`.
@@ -47,6 +47,7 @@ done
 case $cycles in
 '' | *[!0-9]* | 0) echo "count-flops: CYCLES=$cycles: expected a number of cycles, at least 1" >&2; exit 2 ;;
 esac
+cycles=$((10#$cycles)) # decimal, whatever its leading zeros
 by_function=
 case ${BY_FUNCTION:-0} in
 1) by_function=--by-function ;;
@@ -57,8 +58,9 @@ for tool in valgrind objdump python3; do
     command -v $tool >/dev/null || { echo "count-flops: needs $tool (apt-get install ${tool/objdump/binutils})" >&2; exit 1; }
 done
 
-# The bench's JSON goes to stdout; cargo's progress and errors stay on stderr.
-if ! json=$(cargo bench -p navsynth-tests --bench filter_step --no-run --message-format=json); then
+# The artifacts' JSON goes to stdout; cargo's progress and rustc's errors, rendered, to stderr.
+if ! json=$(cargo bench -p navsynth-tests --bench filter_step --no-run \
+    --message-format=json-render-diagnostics); then
     echo "count-flops: could not build the filter_step bench (cargo's errors above)" >&2
     exit 1
 fi

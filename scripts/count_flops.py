@@ -58,7 +58,12 @@ def classify(binary):
         addr, mnemonic, operands = int(m.group(1), 16), m.group(2), m.group(3)
         a = ARITH.match(mnemonic)
         if not a:
-            unknown = re.search(r"(pd|ps|sd|ss)$", mnemonic) and not NOT_ARITH.match(mnemonic)
+            # Integer vector instructions start with p (vpmaxsd, ...): not floating point.
+            unknown = (
+                re.search(r"(pd|ps|sd|ss)$", mnemonic)
+                and not NOT_ARITH.match(mnemonic)
+                and not re.match(r"^v?p", mnemonic)
+            )
             table[addr] = mnemonic if unknown else None
             continue
         ty = a.group("ty")
@@ -154,23 +159,20 @@ def executed(path, main_object):
 
 def totals(path, table, main_object, label):
     """Sums a callgrind file: a Counter of "instructions", "arithmetic", "flops", ("width", w)
-    and ("function", name, w) (flops by vector width, and by function and width)."""
+    and ("function", name, w) (flops by vector width, and by function and width), and
+    ("unclassified", mnemonic) (executions of floating-point instructions not classified)."""
     total = Counter()
-    unclassified = Counter()
     for in_main, addr, count, function in executed(path, main_object):
         total["instructions"] += count
         kind = table.get(addr) if in_main else None
         if isinstance(kind, str):
-            unclassified[kind] += count
+            total[("unclassified", kind)] += count
             kind = None
         if kind:
             total["arithmetic"] += count
             total["flops"] += kind[0] * count
             total[("width", kind[1])] += kind[0] * count
             total[("function", function, kind[1])] += kind[0] * count
-    for mnemonic, count in unclassified.most_common():
-        print(f"{label}: unclassified {mnemonic} executed {count} times: not counted as flops",
-              file=sys.stderr)
     if total["instructions"] == 0:
         sys.exit(f"{label}: callgrind collected nothing (is the collected function inlined?)")
     return total
@@ -202,6 +204,13 @@ def main():
         cycles -= baseline[1]
         if cycles < 1:
             sys.exit("the baseline must have fewer cycles")
+    for key, count in total.items():
+        if key[0] == "unclassified" and count:
+            print(
+                f"{label}: unclassified {key[1]} executed {count / cycles:,.0f} times a cycle: "
+                "not counted as flops",
+                file=sys.stderr,
+            )
     widths = ", ".join(
         f"{w} {total[('width', w)] / cycles:,.0f}"
         for w in ("scalar", "128-bit", "256-bit", "512-bit")
