@@ -14,12 +14,12 @@
 #      instructions, flops (a fused multiply-add is two) and the flops by vector width.
 #
 # Valgrind has no AVX-512: under it nalgebra's and faer's products take their AVX2 paths.
-# The counts are of those paths; natively they differ slightly (nalgebra's AVX-512 kernel
-# multiplies instead of a multiply-add in its beta = 0 epilogue: 1,125,395 flops a cycle
-# instead of 1,134,611, -0.8%; faer's native AVX-512 count was not checked). The rate a filter reaches natively is its flops divided by
-# its time from the bench summary (`cargo bench -p navsynth-tests --bench filter_step --
-# none`); the CPU's peak rates for the instruction mixes involved are printed by `cargo bench
-# -p navsynth-tests --bench fp_peak`.
+# The counts are of those paths; natively they differ slightly. By its source, nalgebra's
+# AVX-512 kernel multiplies instead of a multiply-add in its beta = 0 epilogue: 1,125,395
+# flops a cycle instead of 1,134,611, -0.8%. faer's native AVX-512 count was not checked.
+# The rate a filter reaches natively is its flops divided by its time from the bench summary
+# (`cargo bench -p navsynth-tests --bench filter_step -- none`); the CPU's peak rates for the
+# instruction mixes involved are printed by `cargo bench -p navsynth-tests --bench fp_peak`.
 #
 # Usage: bash scripts/count-flops.sh [compact|nalgebra|faer ...]   (default: all three)
 #   CYCLES=N          cycles per filter (default 100; faer's first cycle adds about 330k
