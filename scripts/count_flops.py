@@ -79,15 +79,26 @@ def classify(binary):
     return table
 
 
+def decode(spec, known):
+    """The name a callgrind spec gives: `(id) name` defines `id`, `(id)` refers back to it (name
+    compression), a plain name is itself."""
+    m = re.match(r"\((\d+)\)\s*(.*)", spec)
+    if not m:
+        return spec
+    if m.group(2):
+        known[m.group(1)] = m.group(2)
+    return known.get(m.group(1), m.group(2))
+
+
 def executed(path, main_object):
-    """Yields (in main object, address, count, function) for every self cost line of a callgrind file."""
+    """Yields (in main object, address, count, function) for every self cost line of a
+    callgrind file."""
     positions = None
     ir = None
-    current_object = None
     in_main = False
     skip_next = False
     last_instr = 0
-    names = {}
+    objects = {}
     functions = {}
     function = "?"
     with open(path) as f:
@@ -106,32 +117,17 @@ def executed(path, main_object):
                 ir = len(positions) + events.index("Ir")
                 continue
             if line.startswith("ob="):
-                spec = line[3:]
-                m = re.match(r"\((\d+)\)\s*(.*)", spec)
-                if m:
-                    if m.group(2):
-                        names[m.group(1)] = m.group(2)
-                    current_object = names.get(m.group(1), m.group(2))
-                else:
-                    current_object = spec
-                in_main = current_object is not None and current_object.endswith(main_object)
+                in_main = decode(line[3:], objects).endswith(main_object)
                 continue
             if line.startswith("fn="):
-                m = re.match(r"\((\d+)\)\s*(.*)", line[3:])
-                if m:
-                    if m.group(2):
-                        functions[m.group(1)] = m.group(2)
-                    function = functions.get(m.group(1), m.group(2))
-                else:
-                    function = line[3:]
+                function = decode(line[3:], functions)
                 continue
-            if line.startswith(("cfn=", "cfi=", "cfl=", "cob=")):
-                # Name the callee of the next call line: remember compressed names too.
-                m = re.match(r"\((\d+)\)\s*(.+)", line[4:])
-                if m and line.startswith("cfn="):
-                    functions[m.group(1)] = m.group(2)
-                elif m and line.startswith("cob="):
-                    names[m.group(1)] = m.group(2)
+            if line.startswith(("cfn=", "cob=")):
+                # A call's callee: only its name's definition matters here (later lines may
+                # refer to it by id).
+                decode(line[4:], functions if line.startswith("cfn=") else objects)
+                continue
+            if line.startswith(("cfi=", "cfl=")):
                 continue
             if line.startswith("calls="):
                 skip_next = True

@@ -810,13 +810,33 @@ fn print_summary(s: &Scenario) {
     );
 }
 
-/// Runs `cycles` 10 Hz cycles of one filter (`compact`, `nalgebra` or `faer`), each from a
-/// copy of the same state, for a profiler: `scripts/count-flops.sh` runs it under callgrind,
-/// collecting inside [`profiled_cycle`] only, so neither the set-up (the compact filter's
-/// warm-up cycles among it) nor the copies are counted.
-fn cycle_loop(s: &Scenario, filter: &str, cycles: usize) {
+/// A filter whose cycles [`cycle_loop`] runs.
+#[derive(Clone, Copy)]
+enum Profiled {
+    Compact,
+    Nalgebra,
+    Faer,
+}
+
+impl Profiled {
+    /// The filter named `compact`, `nalgebra` or `faer`.
+    fn parse(name: &str) -> Option<Self> {
+        match name {
+            "compact" => Some(Self::Compact),
+            "nalgebra" => Some(Self::Nalgebra),
+            "faer" => Some(Self::Faer),
+            _ => None,
+        }
+    }
+}
+
+/// Runs `cycles` 10 Hz cycles of `filter`, each from a copy of the same state, for a
+/// profiler: `scripts/count-flops.sh` runs it under callgrind, collecting inside
+/// [`profiled_cycle`] only, so neither the set-up (the compact filter's warm-up cycles among
+/// it) nor the copies are counted.
+fn cycle_loop(s: &Scenario, filter: Profiled, cycles: usize) {
     match filter {
-        "compact" => {
+        Profiled::Compact => {
             let ci = compact_inputs(&s.inputs);
             let start = compact_filter(s, &ci);
             for _ in 0..cycles {
@@ -825,21 +845,20 @@ fn cycle_loop(s: &Scenario, filter: &str, cycles: usize) {
                 });
             }
         }
-        "nalgebra" => {
+        Profiled::Nalgebra => {
             let rows = nalgebra_rows(s);
             let start = NalgebraEkf::new(&s.filter);
             for _ in 0..cycles {
                 profiled_cycle(&mut start.clone(), |e| nalgebra_cycle(s, &rows, e));
             }
         }
-        "faer" => {
+        Profiled::Faer => {
             let rows = faer_rows(s);
             let start = FaerEkf::new(&NalgebraEkf::new(&s.filter));
             for _ in 0..cycles {
                 profiled_cycle(&mut start.clone(), |e| faer_cycle(s, &rows, e));
             }
         }
-        other => unreachable!("FILTER_STEP_LOOP={other} is checked in main"),
     }
 }
 
@@ -853,11 +872,11 @@ fn profiled_cycle<S>(state: &mut S, cycle: impl FnOnce(&mut S)) {
 fn main() {
     // `FILTER_STEP_LOOP=compact|nalgebra|faer [FILTER_STEP_CYCLES=N]`: a plain loop of cycles
     // for a profiler instead of the benchmarks (checked before the scenario is built).
-    if let Ok(filter) = std::env::var("FILTER_STEP_LOOP") {
-        if !["compact", "nalgebra", "faer"].contains(&filter.as_str()) {
-            eprintln!("FILTER_STEP_LOOP={filter}: expected compact, nalgebra or faer");
+    if let Ok(name) = std::env::var("FILTER_STEP_LOOP") {
+        let Some(filter) = Profiled::parse(&name) else {
+            eprintln!("FILTER_STEP_LOOP={name}: expected compact, nalgebra or faer");
             std::process::exit(2);
-        }
+        };
         let cycles = match std::env::var("FILTER_STEP_CYCLES") {
             Err(_) => 1000,
             Ok(v) => v.parse().unwrap_or_else(|_| {
@@ -865,7 +884,7 @@ fn main() {
                 std::process::exit(2);
             }),
         };
-        cycle_loop(&scenario(), &filter, cycles);
+        cycle_loop(&scenario(), filter, cycles);
         return;
     }
     let s = scenario();
